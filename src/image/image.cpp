@@ -6,6 +6,7 @@
 #include <stb/stb_image_write.h>
 
 #include <cmath>
+#include <limits>
 #include <memory>
 
 #include "util/error.h"
@@ -25,6 +26,9 @@ Image LoadImage(const std::filesystem::path& path, ImageInfo* info) {
   const std::string bytes = ReadFile(path);  // names missing or unreadable files
   const std::string name = path.string();
   if (bytes.empty()) throw Error(fmt::format("{}: empty file, not an image", name));
+  if (bytes.size() > static_cast<std::size_t>(std::numeric_limits<int>::max()))
+    throw Error(fmt::format("{}: file of {} bytes is too large to be an image fusedep accepts",
+                            name, bytes.size()));
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
   const int len = static_cast<int>(bytes.size());
   int w = 0, h = 0, channels = 0;
@@ -44,7 +48,8 @@ Image LoadImage(const std::filesystem::path& path, ImageInfo* info) {
   for (std::size_t i = 0; i < img.Pixels(); ++i) {
     const int a = p[4 * i + 3];
     for (int c = 0; c < 3; ++c) {  // composite over white in 8-bit sRGB
-      img.rgb[3 * i + c] = static_cast<std::uint8_t>((p[4 * i + c] * a + 255 * (255 - a) + 127) / 255);
+      img.rgb[3 * i + c] =
+          static_cast<std::uint8_t>((p[4 * i + c] * a + 255 * (255 - a) + 127) / 255);
     }
   }
   if (info) info->channels = channels;
@@ -64,6 +69,10 @@ void SavePng(const std::filesystem::path& path, const Image& image) {
 
 Image ResizeToWidth(const Image& image, int width) {
   if (width <= 0) throw Error(fmt::format("--width {} must be a positive number of pixels", width));
+  // An empty or inconsistent input would divide by zero below and trip stb's assertions.
+  CheckImageSize(image.width, image.height, "image to resize");
+  if (image.rgb.size() != image.Pixels() * 3)
+    throw Error("image to resize: pixel buffer does not match its size");
   if (width == image.width) return image;
   const std::int64_t height = std::max<std::int64_t>(
       1, std::llround(static_cast<double>(image.height) * width / image.width));
