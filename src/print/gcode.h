@@ -1,0 +1,67 @@
+// G-code for a mixing (multi-input, one nozzle) printer: one layer of the image along the path,
+// with per-move mix fractions for Marlin mixing extruders or RepRapFirmware mixing tools.
+//
+// Geometry. Pixel (row, col) of a width x height image has its centre on the bed at
+//   x = origin_x + col * pitch,   y = origin_y + (height - 1 - row) * pitch,   z = origin_z,
+// so image row 0 lies at the back (largest y) and the print seen from above is not mirrored;
+// the origin is the centre of the image's bottom-left pixel. Step t of the path is a straight
+// move of one pitch that ends at the centre of the pixel visited at t; step 0 starts one pitch
+// before pixel 0, opposite to the direction of step 1 (+x for a one-pixel path). Consecutive
+// pixels of the path must be 4-neighbours (true of the serpentine: its row turns are one-pitch
+// moves in -y). Each step extrudes pitch * line_width * layer_height mm^3, that is
+// E = pitch * line_width * layer_height / (pi (d/2)^2) mm of filament (relative extrusion, M83;
+// E is the total over all inputs, split by the mix).
+//
+// Merging. Consecutive steps merge into one straight move while they go in the same direction
+// (never across a turn of the path) and every mix fraction spans at most merge_tolerance over
+// the merged steps (max - min per material; so each step is within the tolerance of the first
+// and of the mean). The move carries the mean mix of its steps and the sum of their extrusion.
+// The E values printed are differences of the rounded running total, so the printed E adds up
+// to the exact total within 0.5e-7 mm.
+//
+// Mix fractions are printed with printer.mix_decimals decimals and sum exactly to 1 in decimal:
+// each mix is rounded to integer multiples of 10^-decimals by the largest-remainder method (floor
+// every fraction, then give the leftover units to the largest remainders), so no fraction moves
+// by more than one unit. RepRapFirmware multiplies E by the ratios without normalising, so an
+// exact sum is what keeps the flow right; Marlin normalises, so it changes nothing there.
+//
+// Flavours (channel k = material k of `material_names`, in that order; named in the header):
+//   marlin, marlin_mixing "g1":   G1 X.. Y.. E.. A.. B.. C.. D.. H.. I.. (DIRECT_MIXING_IN_G1)
+//   marlin, marlin_mixing "m165": M165 A.. B.. .. on the line before each G1 (DIRECT_MIXING_IN_G1)
+//   marlin, marlin_mixing "m163": M163 S<k> P<f> for every channel, then M164, before each G1
+//                                 (plain MIXING_EXTRUDER; M164 commits to the active virtual tool)
+//   Marlin mixing extruders have at most 6 channels (letters A B C D H I), and MIXING_STEPPERS
+//   must equal the number of materials. Marlin keeps each factor in 7 bits on 8-bit AVR boards
+//   (15 bits on 32-bit ones), so there the firmware, not this file, limits the mix resolution.
+//   rrf: T<tool> once, then M567 P<tool> E<f1>:<f2>:... before each G1; the tool must be a
+//        mixing tool whose drives (M563 D list) are the materials in order.
+// The writer emits, in order: header comments (flavour, material per channel, image size,
+// geometry, totals), start_gcode, G21 G90 M83, a lifted travel to the start point, the layer,
+// end_gcode (start and end code in the flavour written). In mode "g1" every printing G1 carries
+// all factors; otherwise the mix is re-sent only when its printed value changes between moves.
+// Lines stay short (Marlin's default command buffer is 96 characters): F is set on its own line.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "color/mixture.h"
+#include "print/path.h"
+#include "print/printer.h"
+
+namespace fusedep {
+
+// One layer of G-code for `commands` (one row per path step, one column per material, each row
+// on the simplex), in the printer's flavour. Throws Error, naming the step, material or field,
+// when the commands are not path.steps() x material_names.size(), hold a non-finite or negative
+// value (down to -1e-9 is taken as 0) or a row whose sum is off 1 by more than 1e-6; when there
+// are no materials, an empty or multi-line name, more than 6 materials for Marlin; when the path
+// jumps; or when a move leaves the printer's bed_size.
+std::string WriteGcode(const PrinterDescription& printer, const Path& path,
+                       const Mixtures& commands, const std::vector<std::string>& material_names);
+
+// Same, with `flavor` overriding the printer's (the command line's --gcode-flavor).
+std::string WriteGcode(const PrinterDescription& printer, const Path& path,
+                       const Mixtures& commands, const std::vector<std::string>& material_names,
+                       GcodeFlavor flavor);
+
+}  // namespace fusedep

@@ -1,0 +1,266 @@
+// Loading and validating printer descriptions (see printer.h for the file format).
+#include "print/printer.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <set>
+
+#include "util/error.h"
+#include "util/files.h"
+
+namespace fusedep {
+
+namespace {
+
+using nlohmann::json;
+
+const std::set<std::string>& KnownKeys() {
+  static const std::set<std::string> keys = {"name",
+                                             "notes",
+                                             "gcode_flavor",
+                                             "pixel_pitch",
+                                             "line_width",
+                                             "layer_height",
+                                             "filament_diameter",
+                                             "print_speed",
+                                             "travel_speed",
+                                             "origin",
+                                             "start_gcode",
+                                             "end_gcode",
+                                             "merge_tolerance",
+                                             "marlin_mixing",
+                                             "rrf_tool",
+                                             "travel_lift",
+                                             "mix_decimals",
+                                             "bed_size"};
+  return keys;
+}
+
+std::string Lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return s;
+}
+
+// Reads fields of one JSON object, every error naming the source and the field.
+class Fields {
+ public:
+  Fields(const json& object, const std::string& source) : object_(object), source_(source) {}
+
+  [[noreturn]] void Fail(const std::string& field, const std::string& problem) const {
+    throw Error(fmt::format("{}: field '{}': {}", source_, field, problem));
+  }
+
+  bool Has(const std::string& field) const { return object_.contains(field); }
+
+  const json& Require(const std::string& field) const {
+    if (!Has(field)) Fail(field, "missing (it is required)");
+    return object_.at(field);
+  }
+
+  double Number(const std::string& field, const json& value) const {
+    if (!value.is_number()) Fail(field, fmt::format("must be a number, got {}", value.dump()));
+    const double x = value.get<double>();
+    if (!std::isfinite(x)) Fail(field, "must be a finite number");
+    return x;
+  }
+
+  // A required number > 0 (a length or speed).
+  double Positive(const std::string& field) const {
+    const double x = Number(field, Require(field));
+    if (!(x > 0)) Fail(field, fmt::format("must be positive, got {}", x));
+    return x;
+  }
+
+  double NonNegative(const std::string& field, double fallback) const {
+    if (!Has(field)) return fallback;
+    const double x = Number(field, object_.at(field));
+    if (x < 0) Fail(field, fmt::format("must not be negative, got {}", x));
+    return x;
+  }
+
+  int Integer(const std::string& field, int fallback, int lo, int hi) const {
+    if (!Has(field)) return fallback;
+    const json& v = object_.at(field);
+    if (!v.is_number_integer()) Fail(field, fmt::format("must be an integer, got {}", v.dump()));
+    const auto x = v.get<long long>();
+    if (x < lo || x > hi) Fail(field, fmt::format("must be in [{}, {}], got {}", lo, hi, x));
+    return static_cast<int>(x);
+  }
+
+  std::string String(const std::string& field, const json& value) const {
+    if (!value.is_string()) Fail(field, fmt::format("must be a string, got {}", value.dump()));
+    return value.get<std::string>();
+  }
+
+  // A string, or an array of strings (lines); returned as lines joined by '\n'.
+  std::string Lines(const std::string& field, const json& value) const {
+    if (value.is_string()) return value.get<std::string>();
+    if (!value.is_array()) Fail(field, "must be a string or an array of strings (lines)");
+    std::string out;
+    for (std::size_t i = 0; i < value.size(); ++i) {
+      if (!value[i].is_string())
+        Fail(field, fmt::format("line {} must be a string, got {}", i + 1, value[i].dump()));
+      if (i) out += '\n';
+      out += value[i].get<std::string>();
+    }
+    return out;
+  }
+
+  // Code for both flavours: lines, or {"marlin": lines, "rrf": lines}.
+  FlavoredCode Code(const std::string& field) const {
+    const json& value = Require(field);
+    if (!value.is_object()) {
+      const std::string lines = Lines(field, value);
+      return {lines, lines};
+    }
+    for (const auto& [key, v] : value.items()) {
+      if (key != "marlin" && key != "rrf")
+        Fail(field, fmt::format("unknown flavour key '{}' (use \"marlin\" and \"rrf\")", key));
+    }
+    for (const char* key : {"marlin", "rrf"}) {
+      if (!value.contains(key))
+        Fail(field, fmt::format("per-flavour code needs both \"marlin\" and \"rrf\"; \"{}\" "
+                                "is missing",
+                                key));
+    }
+    return {Lines(field + ".marlin", value.at("marlin")), Lines(field + ".rrf", value.at("rrf"))};
+  }
+
+  // An array of exactly `n` finite numbers.
+  std::vector<double> Vector(const std::string& field, const json& value, std::size_t n) const {
+    if (!value.is_array() || value.size() != n)
+      Fail(field, fmt::format("must be an array of {} numbers, got {}", n, value.dump()));
+    std::vector<double> out;
+    for (const json& v : value) out.push_back(Number(field, v));
+    return out;
+  }
+
+ private:
+  const json& object_;
+  const std::string& source_;
+};
+
+}  // namespace
+
+GcodeFlavor ParseGcodeFlavor(const std::string& name) {
+  const std::string n = Lower(name);
+  if (n == "marlin" || n == "marlin2") return GcodeFlavor::kMarlin;
+  if (n == "rrf" || n == "reprapfirmware") return GcodeFlavor::kRrf;
+  throw Error(fmt::format(
+      "unknown G-code flavour '{}': valid flavours are marlin (alias marlin2) and rrf (alias "
+      "reprapfirmware)",
+      name));
+}
+
+const char* GcodeFlavorName(GcodeFlavor flavor) {
+  return flavor == GcodeFlavor::kMarlin ? "marlin" : "rrf";
+}
+
+MarlinMixing ParseMarlinMixing(const std::string& name) {
+  const std::string n = Lower(name);
+  if (n == "g1") return MarlinMixing::kG1;
+  if (n == "m165") return MarlinMixing::kM165;
+  if (n == "m163") return MarlinMixing::kM163;
+  throw Error(
+      fmt::format("unknown Marlin mixing mode '{}': valid modes are g1, m165 and m163", name));
+}
+
+const char* MarlinMixingName(MarlinMixing mixing) {
+  switch (mixing) {
+    case MarlinMixing::kG1:
+      return "g1";
+    case MarlinMixing::kM165:
+      return "m165";
+    case MarlinMixing::kM163:
+      return "m163";
+  }
+  return "?";
+}
+
+double PrinterDescription::FilamentArea() const {
+  const double r = 0.5 * filament_diameter;
+  return std::numbers::pi * r * r;
+}
+
+double PrinterDescription::FilamentPerStep() const {
+  return pixel_pitch * line_width * layer_height / FilamentArea();
+}
+
+PrinterDescription PrinterFromJson(const json& j, const std::string& source) {
+  if (!j.is_object()) throw Error(fmt::format("{}: must be a JSON object", source));
+  for (const auto& [key, value] : j.items()) {
+    if (!KnownKeys().count(key)) {
+      std::string known;
+      for (const std::string& k : KnownKeys()) known += (known.empty() ? "" : ", ") + k;
+      throw Error(fmt::format("{}: unknown field '{}' (known fields: {})", source, key, known));
+    }
+  }
+  const Fields f(j, source);
+  PrinterDescription p;
+  if (f.Has("name")) p.name = f.String("name", j.at("name"));
+  if (f.Has("notes")) f.Lines("notes", j.at("notes"));  // checked for type, otherwise ignored
+
+  const std::string flavor = f.String("gcode_flavor", f.Require("gcode_flavor"));
+  try {
+    p.flavor = ParseGcodeFlavor(flavor);
+  } catch (const Error& e) {
+    f.Fail("gcode_flavor", e.what());
+  }
+  p.pixel_pitch = f.Positive("pixel_pitch");
+  p.line_width = f.Positive("line_width");
+  p.layer_height = f.Positive("layer_height");
+  p.filament_diameter = f.Positive("filament_diameter");
+  p.print_speed = f.Positive("print_speed");
+  p.travel_speed = f.Positive("travel_speed");
+
+  const std::vector<double> origin = f.Vector("origin", f.Require("origin"), 3);
+  if (!(origin[2] > 0))
+    f.Fail("origin",
+           fmt::format("z (the layer's nozzle height) must be positive, got {}", origin[2]));
+  p.origin = {origin[0], origin[1], origin[2]};
+
+  p.start_gcode = f.Code("start_gcode");
+  p.end_gcode = f.Code("end_gcode");
+
+  p.merge_tolerance = f.NonNegative("merge_tolerance", p.merge_tolerance);
+  if (!(p.merge_tolerance < 1))
+    f.Fail("merge_tolerance", fmt::format("must be below 1, got {}", p.merge_tolerance));
+  if (f.Has("marlin_mixing")) {
+    const std::string mode = f.String("marlin_mixing", j.at("marlin_mixing"));
+    try {
+      p.marlin_mixing = ParseMarlinMixing(mode);
+    } catch (const Error& e) {
+      f.Fail("marlin_mixing", e.what());
+    }
+  }
+  p.rrf_tool = f.Integer("rrf_tool", p.rrf_tool, 0, 1000000);
+  p.travel_lift = f.NonNegative("travel_lift", p.travel_lift);
+  p.mix_decimals = f.Integer("mix_decimals", p.mix_decimals, 2, 8);
+  if (f.Has("bed_size")) {
+    const std::vector<double> bed = f.Vector("bed_size", j.at("bed_size"), 2);
+    if (!(bed[0] > 0 && bed[1] > 0))
+      f.Fail("bed_size",
+             fmt::format("both sizes must be positive, got {}", j.at("bed_size").dump()));
+    p.bed_size = std::array<double, 2>{bed[0], bed[1]};
+  }
+  return p;
+}
+
+PrinterDescription LoadPrinter(const std::filesystem::path& path) {
+  const std::string text = ReadFile(path);
+  json j;
+  try {
+    j = json::parse(text, nullptr, /*allow_exceptions=*/true, /*ignore_comments=*/true);
+  } catch (const json::parse_error& e) {
+    throw Error(fmt::format("{}: not valid JSON: {}", path.string(), e.what()));
+  }
+  return PrinterFromJson(j, path.string());
+}
+
+}  // namespace fusedep

@@ -1,0 +1,112 @@
+// The printer description: machine geometry, speeds, firmware flavour and start/end code, loaded
+// and validated from a JSON file that users edit for their machine.
+//
+// File format (keys, units and defaults; data/printers/mixing-5.json is a commented example):
+//
+//   key                 type                     unit   default  meaning
+//   gcode_flavor        string                   -      required "marlin" or "rrf" (the names of
+//                                                                 the slicers' gcode_flavor; the
+//                                                                 aliases "marlin2" and
+//                                                                 "reprapfirmware" are accepted)
+//   pixel_pitch         number > 0               mm     required path length of one pixel (step)
+//   line_width          number > 0               mm     required width of the extruded bead
+//   layer_height        number > 0               mm     required thickness of the bead
+//   filament_diameter   number > 0               mm     required diameter of every input filament
+//   print_speed         number > 0               mm/s   required speed of printing moves
+//   travel_speed        number > 0               mm/s   required speed of non-printing moves
+//   origin              [x, y, z] finite, z > 0  mm     required bed position of the centre of
+//                                                                 the image's bottom-left pixel
+//                                                                 (seen from above), z = nozzle
+//                                                                 height of the printed layer
+//   start_gcode         code (see below)         -      required run before the image (homing,
+//                                                                 heating, purge line)
+//   end_gcode           code (see below)         -      required run after the image
+//   merge_tolerance     number in [0, 1)         -      0.01     consecutive steps merge into one
+//                                                                 move while every mix fraction
+//                                                                 spans at most this much
+//   marlin_mixing       "g1" | "m165" | "m163"   -      "m165"   how Marlin receives each mix
+//                                                                 (see gcode.h)
+//   rrf_tool            integer >= 0             -      0        RepRapFirmware mixing tool number
+//   travel_lift         number >= 0              mm     1.0      extra Z during the travel to the
+//                                                                 first move
+//   mix_decimals        integer in [2, 8]        -      4        decimals of printed mix fractions
+//   bed_size            [x, y] > 0               mm     absent   when given, every move must stay
+//                                                                 inside [0, x] x [0, y]
+//   name                string                   -      ""       shown in the G-code header
+//   notes               string or [string]       -      ""       free text for the reader; ignored
+//
+// Code is a string, an array of strings (lines), or an object {"marlin": code, "rrf": code}
+// (both keys required) so that one file serves both flavours (--gcode-flavor overrides the file's).
+// Any other key is an error (it is most likely a misspelt one). JSON comments are allowed.
+#pragma once
+#include <array>
+#include <filesystem>
+#include <nlohmann/json_fwd.hpp>
+#include <optional>
+#include <string>
+
+namespace fusedep {
+
+// G-code dialect of the firmware that runs the print.
+enum class GcodeFlavor { kMarlin, kRrf };
+
+// How a Marlin mixing extruder (MIXING_EXTRUDER) is told each move's mix.
+enum class MarlinMixing {
+  kG1,    // A B C D H I factors on every G1 (needs DIRECT_MIXING_IN_G1)
+  kM165,  // an M165 A.. B.. line before each move (needs DIRECT_MIXING_IN_G1)
+  kM163,  // M163 S<i> P<f> per channel, then M164, before each move (plain MIXING_EXTRUDER)
+};
+
+// Parses a flavour name, case-insensitively: "marlin" (alias "marlin2") or "rrf" (alias
+// "reprapfirmware"). Throws Error listing the valid names otherwise.
+GcodeFlavor ParseGcodeFlavor(const std::string& name);
+// The canonical name: "marlin" or "rrf".
+const char* GcodeFlavorName(GcodeFlavor flavor);
+
+// Parses "g1", "m165" or "m163"; throws Error listing the valid names otherwise.
+MarlinMixing ParseMarlinMixing(const std::string& name);
+const char* MarlinMixingName(MarlinMixing mixing);
+
+// Start or end code, one version per flavour (equal when the file gives one for both).
+struct FlavoredCode {
+  std::string marlin;  // lines joined by '\n'
+  std::string rrf;
+  const std::string& For(GcodeFlavor flavor) const {
+    return flavor == GcodeFlavor::kMarlin ? marlin : rrf;
+  }
+};
+
+struct PrinterDescription {
+  std::string name;
+  GcodeFlavor flavor = GcodeFlavor::kMarlin;
+  double pixel_pitch = 0.4;                          // mm of path per pixel
+  double line_width = 0.4;                           // mm
+  double layer_height = 0.2;                         // mm
+  double filament_diameter = 1.75;                   // mm
+  double print_speed = 20.0;                         // mm/s
+  double travel_speed = 100.0;                       // mm/s
+  std::array<double, 3> origin = {20.0, 20.0, 0.2};  // mm: bottom-left pixel centre, layer Z
+  FlavoredCode start_gcode;
+  FlavoredCode end_gcode;
+  double merge_tolerance = 0.01;
+  MarlinMixing marlin_mixing = MarlinMixing::kM165;
+  int rrf_tool = 0;
+  double travel_lift = 1.0;  // mm
+  int mix_decimals = 4;
+  std::optional<std::array<double, 2>> bed_size;  // mm
+
+  // Filament cross-section in mm^2: pi (d/2)^2.
+  double FilamentArea() const;
+  // Filament length (mm) one step extrudes: pitch * line_width * layer_height / FilamentArea().
+  double FilamentPerStep() const;
+};
+
+// Builds a description from parsed JSON; `source` names it in error messages (a file name).
+// Throws Error naming the source and the field for anything missing, mistyped or out of range.
+PrinterDescription PrinterFromJson(const nlohmann::json& json,
+                                   const std::string& source = "printer description");
+
+// Reads and validates a printer file; throws Error naming the file (and field) on failure.
+PrinterDescription LoadPrinter(const std::filesystem::path& path);
+
+}  // namespace fusedep
