@@ -22,7 +22,8 @@ find_package(fmt REQUIRED)
 find_package(CLI11 REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 
-add_compile_options(-Wall -Wextra -Wpedantic -Wshadow)
+# -Wno-restrict: GCC 12 reports false positives inside libstdc++ string code (GCC bug 105329).
+add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wno-restrict)
 if(FUSEDEP_WERROR)
   add_compile_options(-Werror)
 endif()
@@ -46,6 +47,7 @@ foreach(layer IN LISTS FUSEDEP_LAYERS)
   list(APPEND FUSEDEP_LIBS fusedep_${layer})
 endforeach()
 target_link_libraries(fusedep_image PUBLIC PkgConfig::STB)
+target_compile_definitions(fusedep_color PRIVATE FUSEDEP_DATA_DIR="${CMAKE_SOURCE_DIR}/data")
 
 file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/cli/*.cpp)
 add_executable(fusedep ${cli_sources})

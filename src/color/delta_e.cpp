@@ -83,9 +83,9 @@ void DeltaE2000(std::span<const float> lab1, std::span<const float> lab2, std::s
   CheckPairs(lab1, lab2, out);
 #pragma omp parallel for schedule(static) if (out.size() > 16384)
   for (std::size_t i = 0; i < out.size(); ++i) {
-    out[i] = static_cast<float>(
-        DeltaE2000(Vec3<double>{lab1[3 * i], lab1[3 * i + 1], lab1[3 * i + 2]},
-                   Vec3<double>{lab2[3 * i], lab2[3 * i + 1], lab2[3 * i + 2]}));
+    out[i] =
+        static_cast<float>(DeltaE2000(Vec3<double>{lab1[3 * i], lab1[3 * i + 1], lab1[3 * i + 2]},
+                                      Vec3<double>{lab2[3 * i], lab2[3 * i + 1], lab2[3 * i + 2]}));
   }
 }
 

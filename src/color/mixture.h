@@ -13,8 +13,12 @@ struct Mixtures {
 
   Mixtures() = default;
   Mixtures(std::size_t rows, int n) : materials(n), w(rows * static_cast<std::size_t>(n), 0.0) {}
-  std::size_t rows() const { return materials ? w.size() / static_cast<std::size_t>(materials) : 0; }
-  std::span<double> row(std::size_t i) { return {w.data() + i * materials, static_cast<std::size_t>(materials)}; }
+  std::size_t rows() const {
+    return materials ? w.size() / static_cast<std::size_t>(materials) : 0;
+  }
+  std::span<double> row(std::size_t i) {
+    return {w.data() + i * materials, static_cast<std::size_t>(materials)};
+  }
   std::span<const double> row(std::size_t i) const {
     return {w.data() + i * materials, static_cast<std::size_t>(materials)};
   }

@@ -10,7 +10,8 @@ namespace fusedep {
 Path::Path(std::string name, int width, int height, std::vector<std::int64_t> order)
     : name_(std::move(name)), width_(width), height_(height), order_(std::move(order)) {
   step_of_.assign(order_.size(), -1);
-  for (std::size_t s = 0; s < order_.size(); ++s) step_of_[order_[s]] = static_cast<std::int64_t>(s);
+  for (std::size_t s = 0; s < order_.size(); ++s)
+    step_of_[order_[s]] = static_cast<std::int64_t>(s);
 }
 
 Path Path::Serpentine(int width, int height) {
