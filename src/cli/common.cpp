@@ -1,0 +1,67 @@
+#include "cli/common.h"
+
+#include <fmt/format.h>
+#include <omp.h>
+
+#include "cli/progress.h"
+#include "util/error.h"
+
+namespace fusedep::cli {
+
+void AddCommonOptions(CLI::App* cmd, CommonOptions& o) {
+  cmd->add_option("--materials", o.materials,
+                  "Materials file (JSON); default: " + DefaultMaterialsPath().string());
+  cmd->add_option("--cache-dir", o.cache_dir,
+                  "Folder for the gamut table cache; default: $FUSEDEP_CACHE_DIR, "
+                  "$XDG_CACHE_HOME/fusedep or ~/.cache/fusedep");
+  cmd->add_option("--threads", o.threads, "Worker threads (0: all cores)")
+      ->check(CLI::Range(0, 1024));
+  cmd->add_option("--lut-grid", o.lut_grid, "Gamut table nodes per sRGB axis")
+      ->check(CLI::Range(2, 257))
+      ->capture_default_str();
+}
+
+int ApplyThreads(int threads) {
+  const int n = threads > 0 ? threads : omp_get_num_procs();
+  omp_set_num_threads(n);
+  return n;
+}
+
+Materials LoadMaterialsOption(const CommonOptions& o) {
+  return LoadMaterials(o.materials.empty() ? DefaultMaterialsPath()
+                                           : std::filesystem::path(o.materials));
+}
+
+GamutMap LoadGamut(const Materials& materials, const CommonOptions& o) {
+  GamutOptions options;
+  options.grid = o.lut_grid;
+  const std::filesystem::path dir =
+      o.cache_dir.empty() ? DefaultCacheDir() : std::filesystem::path(o.cache_dir);
+  std::unique_ptr<ProgressBar> bar;
+  const double nodes = static_cast<double>(options.grid) * options.grid * options.grid;
+  auto progress = [&](double fraction) {
+    if (!bar) {
+      fmt::print(stderr, "Building the gamut table for {} (once per materials file)\n",
+                 materials.source);
+      bar = std::make_unique<ProgressBar>("gamut table", nodes, "nodes");
+    }
+    bar->Update(fraction * nodes);
+  };
+  GamutCacheInfo info;
+  GamutMap map = GamutMap::LoadOrBuild(materials, options, dir, progress, &info);
+  if (bar) bar->Finish();
+  if (info.status == GamutCacheInfo::Status::kRebuiltInvalid)
+    fmt::print(stderr, "warning: ignored an invalid gamut table cache ({}); rebuilt it\n",
+               info.note);
+  else if (!info.note.empty())
+    fmt::print(stderr, "warning: {}\n", info.note);
+  return map;
+}
+
+Image LoadTargetImage(const std::string& path, int width) {
+  Image img = LoadImage(path);
+  if (width > 0) img = ResizeToWidth(img, width);
+  return img;
+}
+
+}  // namespace fusedep::cli
