@@ -1,0 +1,33 @@
+// Runs the fusedep command line from tests and captures its exit status and output.
+#pragma once
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <string>
+
+namespace fusedep::testing {
+
+struct CliResult {
+  int status = -1;     // exit status, or -1 if the process did not exit normally
+  std::string output;  // stdout and stderr together
+};
+
+// Runs `fusedep <args>` through the shell (args are passed as written: quote paths yourself),
+// with the environment variables in `env` (e.g. "FUSEDEP_CACHE_DIR=/tmp/x").
+inline CliResult RunFusedep(const std::string& args, const std::string& env = "") {
+  const std::string cmd = env + " " + FUSEDEP_BINARY + " " + args + " 2>&1 </dev/null";
+  CliResult r;
+  FILE* pipe = ::popen(cmd.c_str(), "r");
+  if (!pipe) return r;
+  std::array<char, 4096> buf;
+  std::size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
+  const int raw = ::pclose(pipe);
+  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  return r;
+}
+
+inline std::string Quote(const std::string& s) { return "'" + s + "'"; }
+
+}  // namespace fusedep::testing
