@@ -18,6 +18,10 @@ class KubelkaMunk {
   explicit KubelkaMunk(const Materials& materials);
 
   int materials() const { return n_; }
+  // The absorption K and scattering S of `material` in linear-sRGB `channel` (0 R, 1 G, 2 B):
+  // for kernels that evaluate the model themselves (e.g. the optimal controller's gradient).
+  double absorption(int channel, int material) const { return k_[channel][material]; }
+  double scattering(int channel, int material) const { return s_[channel][material]; }
 
   // Linear-sRGB reflectance of one mixture (`w` has materials() entries).
   template <class T>
