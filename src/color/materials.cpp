@@ -56,6 +56,8 @@ Material ParseMaterial(const json& m, const std::string& where) {
     const color::Vec3<double> lab = ReadTriple(m, "lab", at);
     out.reflectance = color::LabToLinear(lab);
     for (int c = 0; c < 3; ++c) {
+      // Rounding in the conversion: L* 100, a* 0, b* 0 (reflectance 1) may come out 1 + 1e-15.
+      if (out.reflectance[c] > 1.0 && out.reflectance[c] <= 1.0 + 1e-9) out.reflectance[c] = 1.0;
       if (!(out.reflectance[c] > 0.0 && out.reflectance[c] <= 1.0))
         throw Error(fmt::format(
             "{}: lab [{}, {}, {}] lies outside what linear-sRGB reflectance can represent "
@@ -105,6 +107,11 @@ Materials ParseMaterials(const std::string& text, const std::string& origin) {
     doc = json::parse(text);
   } catch (const json::parse_error& e) {
     throw Error(fmt::format("{}: not valid JSON: {}", origin, e.what()));
+  } catch (const json::exception& e) {
+    // nlohmann reports a number too large for a double (1e999: JSON has no infinity) as
+    // out_of_range, not parse_error.
+    throw Error(
+        fmt::format("{}: a number is out of range (values must be finite): {}", origin, e.what()));
   }
   if (!doc.is_object()) throw Error(fmt::format("{}: must be a JSON object", origin));
   Materials out;
@@ -145,7 +152,10 @@ Materials SubsetMaterials(const Materials& all, const std::vector<std::string>& 
   out.provenance = all.provenance;
   out.source = all.source;
   out.hash = Fnv1a64(fmt::format("{}", fmt::join(names, ",")), all.hash);
+  std::set<std::string> seen;
   for (const std::string& n : names) {
+    if (!seen.insert(n).second)
+      throw Error(fmt::format("{}: material '{}' named twice in a subset", all.source, n));
     const int i = all.IndexOf(n);
     if (i < 0)
       throw Error(fmt::format("{}: has no material named '{}' (has {})", all.source, n,
