@@ -21,6 +21,28 @@ void AddCommonOptions(CLI::App* cmd, CommonOptions& o) {
       ->capture_default_str();
 }
 
+void AddNozzleOptions(CLI::App* cmd, NozzleParams& nozzle) {
+  cmd->add_option("--xi", nozzle.xi,
+                  "Nozzle mixing stride xi in (0, 1]: the fraction of the chamber renewed per "
+                  "step (paper: 0.6)")
+      ->capture_default_str();
+  cmd->add_option("--delay", nozzle.delay,
+                  "Nozzle delay n in steps between a command and its effect (paper: 5)")
+      ->capture_default_str();
+  cmd->add_option("--default-mixture", nozzle.default_mixture,
+                  "Chamber contents before the print, one fraction per material (default: "
+                  "uniform)")
+      ->delimiter(',');
+}
+
+void CheckNozzle(const NozzleParams& nozzle, const Materials& materials) {
+  try {
+    Validate(nozzle, materials.size());
+  } catch (const Error& e) {
+    throw Error(fmt::format("nozzle options: {}", e.what()));
+  }
+}
+
 int ApplyThreads(int threads) {
   const int n = threads > 0 ? threads : omp_get_num_procs();
   omp_set_num_threads(n);

@@ -6,6 +6,7 @@
 #include "color/gamut.h"
 #include "color/materials.h"
 #include "image/image.h"
+#include "print/nozzle.h"
 
 namespace fusedep::cli {
 
@@ -18,6 +19,11 @@ struct CommonOptions {
 
 // Adds --materials, --cache-dir, --threads and --lut-grid to a subcommand.
 void AddCommonOptions(CLI::App* cmd, CommonOptions& options);
+
+// Adds --xi, --delay and --default-mixture (the nozzle model, DESIGN.md eq. 2).
+void AddNozzleOptions(CLI::App* cmd, NozzleParams& nozzle);
+// Validates the nozzle options against the materials (Error naming the bad option).
+void CheckNozzle(const NozzleParams& nozzle, const Materials& materials);
 
 // Sets the worker thread count for OpenMP (and, where linked, LibTorch) from --threads.
 int ApplyThreads(int threads);
@@ -32,5 +38,6 @@ Image LoadTargetImage(const std::string& path, int width);
 
 // Registration of each subcommand (one file each).
 void RegisterGamutCommand(CLI::App& app);
+void RegisterSimulateCommand(CLI::App& app);
 
 }  // namespace fusedep::cli

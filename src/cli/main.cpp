@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("fusedep ") + fusedep::kVersion);
   app.require_subcommand(1);
   fusedep::cli::RegisterGamutCommand(app);
+  fusedep::cli::RegisterSimulateCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,51 @@
+// `fusedep simulate FEEDRATES.csv -o CANVAS.png`: what a command sequence prints.
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "cli/common.h"
+#include "print/feedrates.h"
+#include "print/simulate.h"
+#include "util/error.h"
+
+namespace fusedep::cli {
+
+namespace {
+
+struct SimulateArgs {
+  std::string feedrates, output;
+  NozzleParams nozzle;
+  CommonOptions common;
+};
+
+void RunSimulate(const SimulateArgs& a) {
+  ApplyThreads(a.common.threads);
+  const Materials materials = LoadMaterialsOption(a.common);
+  CheckNozzle(a.nozzle, materials);
+  const FeedRates rates = LoadFeedRates(a.feedrates);
+  if (rates.materials != materials.Names())
+    throw Error(fmt::format("{}: columns {} do not match the materials of {} ({})", a.feedrates,
+                            fmt::join(rates.materials, ","), materials.source,
+                            fmt::join(materials.Names(), ",")));
+  const Path path = Path::Serpentine(rates.width, rates.height);
+  const KubelkaMunk km(materials);
+  const Canvas canvas = Simulate(path, rates.commands, km, a.nozzle);
+  SavePng(a.output, QuantizeSrgb(canvas.srgb, canvas.width, canvas.height));
+  fmt::print("{}: {}x{} px simulated from {} (xi {}, delay {})\n", a.output, rates.width,
+             rates.height, a.feedrates, a.nozzle.xi, a.nozzle.delay);
+}
+
+}  // namespace
+
+void RegisterSimulateCommand(CLI::App& app) {
+  auto args = std::make_shared<SimulateArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "simulate", "Simulate a feed-rate CSV (as `print` writes it) through the nozzle model");
+  cmd->add_option("FEEDRATES", args->feedrates, "Feed-rate CSV: step,row,col,<materials...>")
+      ->required();
+  cmd->add_option("-o,--output", args->output, "Canvas PNG to write")->required();
+  AddNozzleOptions(cmd, args->nozzle);
+  AddCommonOptions(cmd, args->common);
+  cmd->callback([args] { RunSimulate(*args); });
+}
+
+}  // namespace fusedep::cli
