@@ -10,10 +10,6 @@
 #include "util/error.h"
 #include "util/files.h"
 
-#ifndef FUSEDEP_DATA_DIR
-#define FUSEDEP_DATA_DIR ""
-#endif
-
 namespace fusedep {
 
 namespace {
@@ -93,13 +89,7 @@ int Materials::IndexOf(const std::string& n) const {
   return -1;
 }
 
-std::filesystem::path DefaultMaterialsPath() {
-  const std::filesystem::path built_in =
-      std::filesystem::path(FUSEDEP_DATA_DIR) / "materials/cmykw-pla.json";
-  std::error_code ec;
-  if (std::filesystem::exists(built_in, ec)) return built_in;
-  return "data/materials/cmykw-pla.json";  // relative to the working directory
-}
+std::filesystem::path DefaultMaterialsPath() { return DataFile("materials/cmykw-pla.json"); }
 
 Materials ParseMaterials(const std::string& text, const std::string& origin) {
   json doc;

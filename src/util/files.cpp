@@ -57,6 +57,17 @@ void WriteFileAtomically(const fs::path& path, std::string_view content) {
   });
 }
 
+#ifndef FUSEDEP_DATA_DIR
+#define FUSEDEP_DATA_DIR ""
+#endif
+
+fs::path DataFile(const std::string& rel) {
+  const fs::path built_in = fs::path(FUSEDEP_DATA_DIR) / rel;
+  std::error_code ec;
+  if (!std::string_view(FUSEDEP_DATA_DIR).empty() && fs::exists(built_in, ec)) return built_in;
+  return fs::path("data") / rel;
+}
+
 std::uint64_t Fnv1a64(std::string_view bytes, std::uint64_t seed) {
   std::uint64_t h = seed;
   for (unsigned char c : bytes) {

@@ -23,6 +23,10 @@ void WriteFileAtomically(const std::filesystem::path& path, std::string_view con
 // 64-bit FNV-1a hash of bytes (a cache key, not a cryptographic digest).
 std::uint64_t Fnv1a64(std::string_view bytes, std::uint64_t seed = 0xcbf29ce484222325ull);
 
+// A file shipped in the source tree's data/ folder (materials, printers, samples): the built-in
+// absolute path when it exists, else `rel` relative to data/ in the working directory.
+std::filesystem::path DataFile(const std::string& rel);
+
 // Reports progress of a long computation as a fraction in [0, 1]; may be empty.
 using ProgressFn = std::function<void(double fraction)>;
 
