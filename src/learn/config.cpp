@@ -1,0 +1,277 @@
+// Training configuration: one key list, visited both to parse JSON and to write it back.
+#include "learn/config.h"
+
+#include <fmt/format.h>
+
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "util/error.h"
+#include "util/files.h"
+
+namespace fusedep::learn {
+namespace {
+
+using nlohmann::json;
+
+// Reads keys present in `doc` into fields, with the type of the field, and records which keys
+// it knew.
+class Reader {
+ public:
+  Reader(const json& doc, std::string origin) : doc_(doc), origin_(std::move(origin)) {}
+
+  template <class T>
+  void operator()(const char* key, T& field) {
+    known_.insert(key);
+    auto it = doc_.find(key);
+    if (it == doc_.end()) return;
+    try {
+      Read(*it, field);
+    } catch (const json::exception& e) {
+      throw Error(fmt::format("{}: key \"{}\": {}", origin_, key, e.what()));
+    } catch (const Error& e) {
+      throw Error(fmt::format("{}: key \"{}\": {}", origin_, key, e.what()));
+    }
+  }
+
+  void CheckUnknown() const {
+    for (auto it = doc_.begin(); it != doc_.end(); ++it)
+      if (!known_.count(it.key()))
+        throw Error(fmt::format("{}: unknown key \"{}\" (docs/learning.md lists the keys)", origin_,
+                                it.key()));
+  }
+
+ private:
+  static void Read(const json& v, bool& f) {
+    if (!v.is_boolean()) throw Error("expected true or false");
+    f = v.get<bool>();
+  }
+  static void Read(const json& v, int& f) {
+    if (!v.is_number_integer()) throw Error("expected an integer");
+    const auto x = v.get<std::int64_t>();
+    if (x < -(1ll << 31) || x >= (1ll << 31)) throw Error("integer out of range");
+    f = static_cast<int>(x);
+  }
+  static void Read(const json& v, std::int64_t& f) {
+    if (!v.is_number_integer()) throw Error("expected an integer");
+    f = v.get<std::int64_t>();
+  }
+  static void Read(const json& v, std::uint64_t& f) {
+    if (!v.is_number_unsigned()) throw Error("expected a non-negative integer");
+    f = v.get<std::uint64_t>();
+  }
+  static void Read(const json& v, double& f) {
+    if (!v.is_number()) throw Error("expected a number");
+    f = v.get<double>();
+  }
+  static void Read(const json& v, std::string& f) {
+    if (!v.is_string()) throw Error("expected a string");
+    f = v.get<std::string>();
+  }
+  static void Read(const json& v, std::vector<std::string>& f) {
+    if (!v.is_array()) throw Error("expected an array of strings");
+    f.clear();
+    for (const auto& s : v) {
+      if (!s.is_string()) throw Error("expected an array of strings");
+      f.push_back(s.get<std::string>());
+    }
+  }
+  static void Read(const json& v, std::vector<int>& f) {
+    if (!v.is_array()) throw Error("expected an array of integers");
+    f.clear();
+    for (const auto& s : v) {
+      if (!s.is_number_integer()) throw Error("expected an array of integers");
+      f.push_back(s.get<int>());
+    }
+  }
+  static void Read(const json& v, ActionMode& f) {
+    if (!v.is_string()) throw Error("expected a string");
+    f = ParseActionMode(v.get<std::string>());
+  }
+  static void Read(const json& v, Activation& f) {
+    if (!v.is_string()) throw Error("expected a string");
+    f = ParseActivation(v.get<std::string>());
+  }
+
+  const json& doc_;
+  std::string origin_;
+  std::set<std::string> known_;
+};
+
+class Writer {
+ public:
+  template <class T>
+  void operator()(const char* key, const T& field) {
+    if constexpr (std::is_same_v<T, ActionMode> || std::is_same_v<T, Activation>)
+      doc[key] = ToString(field);
+    else
+      doc[key] = field;
+  }
+  json doc = json::object();
+};
+
+// The key list. `materials` and `delay` of the observation come from the printer keys.
+template <class C, class V>
+void VisitKeys(C& c, V& v) {
+  v("materials", c.materials);
+  v("xi", c.xi);
+  v("delay", c.delay);
+  v("data_seed", c.data_seed);
+  v("procedural_images", c.procedural_images);
+  v("procedural_size", c.procedural_size);
+  v("image_folders", c.image_folders);
+  v("folder_image_width", c.folder_image_width);
+  v("crop", c.crop);
+  v("validation_seed", c.validation_seed);
+  v("validation_crops", c.validation_crops);
+  v("validation_crop", c.validation_crop);
+  v("validate_every", c.validate_every);
+  v("window", c.observation.window);
+  v("window_offset", c.observation.window_offset);
+  v("nozzle_state", c.observation.nozzle_state);
+  v("observe_inverse", c.observation.observe_inverse);
+  v("action", c.observation.action);
+  v("channels", c.network.channels);
+  v("hidden", c.network.hidden);
+  v("activation", c.network.activation);
+  v("init_log_std", c.init_log_std);
+  v("actor_head_gain", c.actor_head_gain);
+  v("critic_head_gain", c.critic_head_gain);
+  v("seed", c.seed);
+  v("envs", c.envs);
+  v("rollout_steps", c.rollout_steps);
+  v("total_steps", c.total_steps);
+  v("epochs", c.epochs);
+  v("minibatches", c.minibatches);
+  v("learning_rate", c.learning_rate);
+  v("anneal_lr", c.anneal_lr);
+  v("entropy_coef", c.entropy_coef);
+  v("anneal_entropy", c.anneal_entropy);
+  v("gamma", c.gamma);
+  v("gae_lambda", c.gae_lambda);
+  v("clip", c.clip);
+  v("clip_value", c.clip_value);
+  v("value_coef", c.value_coef);
+  v("max_grad_norm", c.max_grad_norm);
+  v("adam_eps", c.adam_eps);
+  v("normalize_advantages", c.normalize_advantages);
+  v("target_kl", c.target_kl);
+  v("reward_scale", c.reward_scale);
+  v("critic_warmup_iterations", c.critic_warmup_iterations);
+  v("threads", c.threads);
+  v("checkpoint_every", c.checkpoint_every);
+  v("gamut_cache", c.gamut_cache);
+}
+
+void Require(bool ok, const char* key, const char* what) {
+  if (!ok) throw Error(fmt::format("training config: \"{}\" must be {}", key, what));
+}
+
+}  // namespace
+
+const char* ToString(ActionMode mode) {
+  return mode == ActionMode::kResidual ? "residual" : "softmax";
+}
+
+const char* ToString(Activation activation) {
+  switch (activation) {
+    case Activation::kSiren:
+      return "siren";
+    case Activation::kPaper:
+      return "paper";
+    default:
+      return "relu";
+  }
+}
+
+ActionMode ParseActionMode(const std::string& name) {
+  if (name == "softmax") return ActionMode::kSoftmax;
+  if (name == "residual") return ActionMode::kResidual;
+  throw Error(fmt::format("unknown action mode \"{}\" (softmax or residual)", name));
+}
+
+Activation ParseActivation(const std::string& name) {
+  if (name == "relu") return Activation::kRelu;
+  if (name == "siren") return Activation::kSiren;
+  if (name == "paper") return Activation::kPaper;
+  throw Error(fmt::format("unknown activation \"{}\" (relu, siren or paper)", name));
+}
+
+std::int64_t TrainConfig::Iterations() const {
+  const std::int64_t per = StepsPerIteration();
+  return per > 0 ? std::max<std::int64_t>(1, total_steps / per) : 1;
+}
+
+void Validate(const TrainConfig& c) {
+  Require(c.xi > 0 && c.xi <= 1, "xi", "in (0, 1]");
+  Require(c.delay >= 0 && c.delay <= 64, "delay", "in [0, 64]");
+  Require(c.procedural_images >= 0 && c.procedural_images <= 100000, "procedural_images",
+          "in [0, 100000]");
+  Require(c.procedural_size >= 8 && c.procedural_size <= 4096, "procedural_size", "in [8, 4096]");
+  Require(c.folder_image_width >= 8 && c.folder_image_width <= 4096, "folder_image_width",
+          "in [8, 4096]");
+  Require(c.crop >= 2 && c.crop <= 4096, "crop", "in [2, 4096]");
+  Require(c.validation_crops >= 0 && c.validation_crops <= 4096, "validation_crops",
+          "in [0, 4096]");
+  Require(c.validation_crop >= 2 && c.validation_crop <= 4096, "validation_crop", "in [2, 4096]");
+  Require(c.validate_every >= 1, "validate_every", ">= 1");
+  Require(c.observation.window >= 1 && c.observation.window <= 256, "window", "in [1, 256]");
+  Require(c.observation.window_offset >= 0 && c.observation.window_offset <= 256, "window_offset",
+          "in [0, 256]");
+  Require(c.network.channels.size() == 3, "channels", "three filter counts");
+  for (int ch : c.network.channels) Require(ch >= 1 && ch <= 1024, "channels", "in [1, 1024]");
+  Require(c.network.hidden >= 1 && c.network.hidden <= 8192, "hidden", "in [1, 8192]");
+  Require(c.init_log_std > -20 && c.init_log_std < 5, "init_log_std", "in (-20, 5)");
+  Require(c.actor_head_gain >= 0, "actor_head_gain", ">= 0");
+  Require(c.critic_head_gain >= 0, "critic_head_gain", ">= 0");
+  Require(c.envs >= 1 && c.envs <= 4096, "envs", "in [1, 4096]");
+  Require(c.rollout_steps >= 1 && c.rollout_steps <= 1 << 20, "rollout_steps", ">= 1");
+  Require(c.total_steps >= 1, "total_steps", ">= 1");
+  Require(c.epochs >= 1, "epochs", ">= 1");
+  Require(c.minibatches >= 1 && c.minibatches <= c.StepsPerIteration(), "minibatches",
+          "in [1, envs * rollout_steps]");
+  Require(c.learning_rate >= 0, "learning_rate", ">= 0");
+  Require(c.entropy_coef >= 0, "entropy_coef", ">= 0");
+  Require(c.gamma >= 0 && c.gamma <= 1, "gamma", "in [0, 1]");
+  Require(c.gae_lambda >= 0 && c.gae_lambda <= 1, "gae_lambda", "in [0, 1]");
+  Require(c.clip > 0, "clip", "> 0");
+  Require(c.value_coef >= 0, "value_coef", ">= 0");
+  Require(c.max_grad_norm >= 0, "max_grad_norm", ">= 0 (0: no clipping)");
+  Require(c.adam_eps > 0, "adam_eps", "> 0");
+  Require(c.target_kl >= 0, "target_kl", ">= 0 (0: off)");
+  Require(c.reward_scale > 0, "reward_scale", "> 0");
+  Require(c.critic_warmup_iterations >= 0, "critic_warmup_iterations", ">= 0");
+  Require(c.threads >= 1 && c.threads <= 256, "threads", "in [1, 256]");
+  Require(c.checkpoint_every >= 1, "checkpoint_every", ">= 1");
+  Require(c.procedural_images > 0 || !c.image_folders.empty(), "procedural_images",
+          "> 0 unless image_folders are given");
+}
+
+TrainConfig ParseTrainConfig(const std::string& text, const std::string& origin) {
+  json doc;
+  try {
+    doc = json::parse(text);
+  } catch (const json::parse_error& e) {
+    throw Error(fmt::format("{}: not valid JSON: {}", origin, e.what()));
+  }
+  if (!doc.is_object()) throw Error(fmt::format("{}: expected a JSON object", origin));
+  TrainConfig config;
+  Reader reader(doc, origin);
+  VisitKeys(config, reader);
+  reader.CheckUnknown();
+  config.observation.delay = config.delay;
+  Validate(config);
+  return config;
+}
+
+TrainConfig LoadTrainConfig(const std::filesystem::path& file) {
+  return ParseTrainConfig(ReadFile(file), file.string());
+}
+
+std::string TrainConfigToJson(const TrainConfig& config) {
+  Writer writer;
+  VisitKeys(config, writer);
+  return writer.doc.dump(2);
+}
+
+}  // namespace fusedep::learn

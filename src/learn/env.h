@@ -1,0 +1,110 @@
+// The batched printing environment of the learned policy (DESIGN.md, "Learning"): many slots,
+// each printing a path-ordered sequence, stepped together into preallocated buffers.
+//
+// Step t of a slot: the policy has seen the observation of state t and chosen an action a_t
+// (materials floats); the action becomes the command u_t (ActionMode), the nozzle mixes
+// (print/nozzle.h, with the same arithmetic as NozzleState), the chamber M_t is deposited at
+// pixel t and the reward is -DeltaE76(KM(M_t), target_t).
+//
+// Observation of state t (ObservationSpec):
+//   window  [channels][L]: for the pixels p = t + offset + j, j < L: target Lab scaled by 1/100,
+//           then (observe_inverse) the inverse mixture; zeros (black, no mixture) past the end.
+//   extra   [(n + 2) N] (nozzle_state): the chamber M_{t-1}, the n pending commands oldest first
+//           (u_{t-n} .. u_{t-1}), and the predicted chamber M_{t+n-1}, which the pending
+//           commands alone determine: the chamber u_t mixes into.
+// Nothing is allocated after construction; slots are independent (no shared state).
+#pragma once
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "color/kubelka_munk.h"
+#include "learn/config.h"
+#include "print/nozzle.h"
+
+namespace fusedep::learn {
+
+// Path-ordered data one slot prints: `length` steps of target Lab (3 floats) and inverse
+// mixtures (materials doubles). Not owned.
+struct Sequence {
+  const float* lab = nullptr;
+  const double* inverse = nullptr;
+  std::int64_t length = 0;
+};
+
+class BatchEnv {
+ public:
+  // Throws Error if the spec does not match the materials or the nozzle.
+  BatchEnv(const ObservationSpec& spec, const KubelkaMunk& km, const NozzleParams& nozzle,
+           int slots);
+
+  int slots() const { return slots_; }
+  int materials() const { return n_; }
+  int window_size() const { return channels_ * window_; }  // floats per slot
+  int extra_size() const { return extra_; }
+  // Floats of nozzle state per slot: chamber then pending commands.
+  int state_size() const { return state_size_; }
+  const ObservationSpec& spec() const { return spec_; }
+
+  // Starts `slot` on `sequence` at step `begin`, stopping at `end` (<= length), from the
+  // nozzle's reset state or, if `state` is non-null, from that state (state_size() doubles).
+  void Start(int slot, const Sequence& sequence, std::int64_t begin, std::int64_t end,
+             const double* state = nullptr);
+
+  // Steps every slot that is not done with actions (slots x materials, row per slot). For each
+  // stepped slot writes, when the pointer is non-null, the command (slots x materials), the
+  // deposited mixture (slots x materials) and the reward (slots). Finished slots are skipped
+  // and their outputs left untouched.
+  void Step(const float* actions, double* commands, double* deposited, float* rewards);
+
+  bool done(int slot) const { return t_[slot] >= end_[slot]; }
+  std::int64_t step(int slot) const { return t_[slot]; }
+  // Observation buffers: slots x window_size() and slots x extra_size().
+  const float* window() const { return window_buf_.data(); }
+  const float* extra() const { return extra_buf_.data(); }
+  std::span<const float> window(int slot) const {
+    return {window_buf_.data() + static_cast<std::size_t>(slot) * window_size(),
+            static_cast<std::size_t>(window_size())};
+  }
+  // The nozzle state of a slot: chamber M_{t-1} then the pending commands, oldest first.
+  std::span<const double> state(int slot) const {
+    return {state_.data() + static_cast<std::size_t>(slot) * state_size_,
+            static_cast<std::size_t>(state_size_)};
+  }
+
+  // Steps one slot (not done) with a command u (materials values) instead of an action.
+  void Advance(int slot, const double* u);
+
+  // The command an action gives in state t of `slot` (for evaluation without stepping).
+  void Command(int slot, const float* action, double* u) const;
+
+ private:
+  // Mixes command u into the slot's nozzle state; returns the deposited chamber.
+  const double* Mix(int slot, const double* u);
+  void Observe(int slot);
+
+  ObservationSpec spec_;
+  const KubelkaMunk& km_;
+  int slots_ = 0;
+  int n_ = 0;
+  int delay_ = 0;
+  int window_ = 0;
+  int offset_ = 0;
+  int channels_ = 0;
+  int extra_ = 0;
+  int state_size_ = 0;
+  double xi_ = 0;
+  double keep_ = 0;
+  std::vector<double> default_;
+  std::vector<Sequence> seq_;
+  std::vector<std::int64_t> t_;
+  std::vector<std::int64_t> end_;
+  std::vector<double> state_;  // slots x (N + n N)
+  std::vector<float> window_buf_;
+  std::vector<float> extra_buf_;
+};
+
+// Lab values are divided by this in observations.
+inline constexpr float kLabScale = 100.0f;
+
+}  // namespace fusedep::learn

@@ -1,0 +1,379 @@
+// Policy files (write, validate, read) and the exact segmented rollout along a print path.
+#include "learn/policy.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "color/materials.h"
+#include "learn/env.h"
+#include "learn/kernel.h"
+#include "util/error.h"
+#include "util/files.h"
+
+namespace fusedep::learn {
+namespace {
+
+using nlohmann::json;
+
+constexpr char kMagic[16] = {'F', 'U', 'S', 'E', 'D', 'E', 'P',  '-',
+                             'P', 'O', 'L', 'I', 'C', 'Y', '\n', '\0'};
+constexpr std::uint32_t kVersion = 1;
+constexpr std::uint64_t kMaxMetadata = 64ull << 20;
+static_assert(std::endian::native == std::endian::little, "policy files are little-endian");
+
+template <class T>
+void Put(std::string& out, T v) {
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  out.append(b, sizeof(T));
+}
+
+template <class T>
+T Get(const std::string& in, std::size_t pos) {
+  T v;
+  std::memcpy(&v, in.data() + pos, sizeof(T));
+  return v;
+}
+
+json InfoToJson(const PolicyInfo& info, const std::vector<TensorData>& tensors) {
+  const ObservationSpec& o = info.observation;
+  json j;
+  j["format"] = "fusedep-policy";
+  j["materials"] = o.materials;
+  j["material_names"] = info.material_names;
+  j["xi"] = info.xi;
+  j["delay"] = o.delay;
+  j["window"] = o.window;
+  j["window_offset"] = o.window_offset;
+  j["nozzle_state"] = o.nozzle_state;
+  j["observe_inverse"] = o.observe_inverse;
+  j["action"] = ToString(o.action);
+  j["channels"] = info.network.channels;
+  j["hidden"] = info.network.hidden;
+  j["activation"] = ToString(info.network.activation);
+  json list = json::array();
+  for (const auto& t : tensors) list.push_back({{"name", t.name}, {"shape", t.shape}});
+  j["tensors"] = list;
+  j["config"] = info.config_json.empty() ? json::object() : json::parse(info.config_json);
+  j["summary"] = info.summary_json.empty() ? json::object() : json::parse(info.summary_json);
+  return j;
+}
+
+// Reads an integer field within [lo, hi].
+int IntField(const json& j, const char* key, int lo, int hi) {
+  if (!j.contains(key) || !j[key].is_number_integer())
+    throw Error(fmt::format("metadata field \"{}\" is missing or not an integer", key));
+  const auto v = j[key].get<std::int64_t>();
+  if (v < lo || v > hi)
+    throw Error(fmt::format("metadata field \"{}\" = {} is outside [{}, {}]", key, v, lo, hi));
+  return static_cast<int>(v);
+}
+
+bool BoolField(const json& j, const char* key) {
+  if (!j.contains(key) || !j[key].is_boolean())
+    throw Error(fmt::format("metadata field \"{}\" is missing or not true/false", key));
+  return j[key].get<bool>();
+}
+
+std::string StringField(const json& j, const char* key) {
+  if (!j.contains(key) || !j[key].is_string())
+    throw Error(fmt::format("metadata field \"{}\" is missing or not a string", key));
+  return j[key].get<std::string>();
+}
+
+PolicyInfo InfoFromJson(const json& j) {
+  if (!j.is_object() || StringField(j, "format") != "fusedep-policy")
+    throw Error("metadata is not a fusedep policy's");
+  PolicyInfo info;
+  ObservationSpec& o = info.observation;
+  o.materials = IntField(j, "materials", 1, kMaxMaterials);
+  o.delay = IntField(j, "delay", 0, 64);
+  o.window = IntField(j, "window", 1, 256);
+  o.window_offset = IntField(j, "window_offset", 0, 256);
+  o.nozzle_state = BoolField(j, "nozzle_state");
+  o.observe_inverse = BoolField(j, "observe_inverse");
+  o.action = ParseActionMode(StringField(j, "action"));
+  info.network.activation = ParseActivation(StringField(j, "activation"));
+  info.network.hidden = IntField(j, "hidden", 1, 8192);
+  if (!j.contains("channels") || !j["channels"].is_array() || j["channels"].size() != 3)
+    throw Error("metadata field \"channels\" must list three filter counts");
+  info.network.channels.clear();
+  for (const auto& c : j["channels"]) {
+    if (!c.is_number_integer() || c.get<std::int64_t>() < 1 || c.get<std::int64_t>() > 1024)
+      throw Error("metadata field \"channels\" holds an invalid filter count");
+    info.network.channels.push_back(c.get<int>());
+  }
+  if (!j.contains("xi") || !j["xi"].is_number()) throw Error("metadata field \"xi\" is missing");
+  info.xi = j["xi"].get<double>();
+  if (!(info.xi > 0 && info.xi <= 1)) throw Error("metadata field \"xi\" is outside (0, 1]");
+  if (j.contains("material_names") && j["material_names"].is_array())
+    for (const auto& n : j["material_names"])
+      if (n.is_string()) info.material_names.push_back(n.get<std::string>());
+  if (!info.material_names.empty() && static_cast<int>(info.material_names.size()) != o.materials)
+    throw Error("metadata lists a different number of material names than materials");
+  if (j.contains("config")) info.config_json = j["config"].dump(2);
+  if (j.contains("summary")) info.summary_json = j["summary"].dump(2);
+  return info;
+}
+
+}  // namespace
+
+struct Policy::Impl {
+  PolicyInfo info;
+  std::vector<TensorData> tensors;
+  ActorKernel kernel;
+  Impl(PolicyInfo i, std::vector<TensorData> t)
+      : info(std::move(i)),
+        tensors(std::move(t)),
+        kernel(info.observation, info.network, tensors) {}
+};
+
+Policy::Policy(PolicyInfo info, std::vector<TensorData> actor)
+    : impl_(std::make_unique<Impl>(std::move(info), std::move(actor))) {}
+Policy::Policy(Policy&&) noexcept = default;
+Policy& Policy::operator=(Policy&&) noexcept = default;
+Policy::~Policy() = default;
+
+const PolicyInfo& Policy::info() const { return impl_->info; }
+const std::vector<TensorData>& Policy::tensors() const { return impl_->tensors; }
+
+void Policy::Act(const float* window, const float* extra, int batch, float* mean,
+                 int threads) const {
+  impl_->kernel.Forward(window, extra, batch, mean, threads);
+}
+
+void Policy::CheckCompatible(int materials, const NozzleParams& nozzle) const {
+  const ObservationSpec& o = impl_->info.observation;
+  if (materials != o.materials)
+    throw Error(fmt::format("the policy was trained for {} materials, the printer has {}",
+                            o.materials, materials));
+  if (o.nozzle_state && nozzle.delay != o.delay)
+    throw Error(fmt::format(
+        "the policy observes a nozzle with delay {}, the printer's delay is {}: train a policy "
+        "for this nozzle",
+        o.delay, nozzle.delay));
+}
+
+std::string Policy::Serialize() const {
+  const std::string meta = InfoToJson(impl_->info, impl_->tensors).dump(1);
+  std::string out(kMagic, sizeof(kMagic));
+  Put<std::uint32_t>(out, kVersion);
+  Put<std::uint64_t>(out, meta.size());
+  out += meta;
+  for (const auto& t : impl_->tensors)
+    out.append(reinterpret_cast<const char*>(t.values.data()), t.values.size() * sizeof(float));
+  Put<std::uint64_t>(out, Fnv1a64(out));
+  return out;
+}
+
+void Policy::Save(const std::filesystem::path& file) const {
+  WriteFileAtomically(file, Serialize());
+}
+
+Policy ParsePolicy(const std::string& bytes, const std::string& origin) {
+  auto fail = [&](const std::string& why) {
+    return Error(fmt::format("policy file {}: {}", origin, why));
+  };
+  const std::size_t head = sizeof(kMagic) + 4 + 8;
+  if (bytes.size() < head + 8) throw fail("too short to be a policy file (truncated?)");
+  if (std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0)
+    throw fail("not a fusedep policy file (bad magic)");
+  const auto version = Get<std::uint32_t>(bytes, sizeof(kMagic));
+  if (version != kVersion)
+    throw fail(fmt::format("format version {} is not supported (expected {})", version, kVersion));
+  const auto checksum = Get<std::uint64_t>(bytes, bytes.size() - 8);
+  if (Fnv1a64(std::string_view(bytes.data(), bytes.size() - 8)) != checksum)
+    throw fail("checksum mismatch: the file is corrupt or truncated");
+  const auto meta_len = Get<std::uint64_t>(bytes, sizeof(kMagic) + 4);
+  if (meta_len > kMaxMetadata || meta_len > bytes.size() - head - 8)
+    throw fail("metadata length is out of range");
+  json meta;
+  try {
+    meta = json::parse(bytes.begin() + head, bytes.begin() + head + meta_len);
+  } catch (const json::exception& e) {
+    throw fail(fmt::format("metadata is not valid JSON: {}", e.what()));
+  }
+  PolicyInfo info;
+  std::vector<TensorShape> expected;
+  try {
+    info = InfoFromJson(meta);
+    expected = NetShapes(info.observation, info.network, info.observation.materials, true);
+  } catch (const Error& e) {
+    throw fail(e.what());
+  } catch (const json::exception& e) {
+    throw fail(fmt::format("metadata: {}", e.what()));
+  }
+  if (!meta.contains("tensors") || !meta["tensors"].is_array() ||
+      meta["tensors"].size() != expected.size())
+    throw fail(fmt::format("the tensor list does not match a {}-activation network",
+                           ToString(info.network.activation)));
+  std::vector<TensorData> tensors;
+  std::size_t pos = head + meta_len;
+  const std::size_t data_end = bytes.size() - 8;
+  for (std::size_t k = 0; k < expected.size(); ++k) {
+    const json& t = meta["tensors"][k];
+    TensorData d;
+    try {
+      d.name = t.at("name").get<std::string>();
+      d.shape = t.at("shape").get<std::vector<std::int64_t>>();
+    } catch (const json::exception&) {
+      throw fail(fmt::format("tensor entry {} is malformed", k));
+    }
+    if (d.name != expected[k].name || d.shape != expected[k].shape)
+      throw fail(fmt::format(
+          "tensor {} ({}) does not match the declared network (window {}, activation {}, {} "
+          "materials): expected {}",
+          k, d.name, info.observation.window, ToString(info.network.activation),
+          info.observation.materials, expected[k].name));
+    std::size_t count = 1;
+    for (auto s : d.shape) count *= static_cast<std::size_t>(s);
+    if (count > (data_end - pos) / sizeof(float)) throw fail("tensor data is truncated");
+    d.values.resize(count);
+    std::memcpy(d.values.data(), bytes.data() + pos, count * sizeof(float));
+    pos += count * sizeof(float);
+    for (float v : d.values)
+      if (!std::isfinite(v)) throw fail(fmt::format("tensor {} holds non-finite values", d.name));
+    tensors.push_back(std::move(d));
+  }
+  if (pos != data_end) throw fail("unexpected bytes after the tensor data");
+  try {
+    return Policy(std::move(info), std::move(tensors));
+  } catch (const Error& e) {
+    throw fail(e.what());
+  }
+}
+
+Policy LoadPolicy(const std::filesystem::path& file) {
+  return ParsePolicy(ReadFile(file), file.string());
+}
+
+std::filesystem::path DefaultPolicyPath() {
+  // data/materials/<file> -> the source tree (or install prefix) root.
+  const std::filesystem::path root =
+      DefaultMaterialsPath().parent_path().parent_path().parent_path();
+  return root / "models" / "default-policy.pt";
+}
+
+Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inverse,
+                          const KubelkaMunk& km, const NozzleParams& nozzle,
+                          const PolicyRunOptions& options, PolicyRunStats* stats) const {
+  const int n = km.materials();
+  CheckCompatible(n, nozzle);
+  if (inverse.materials != n)
+    throw Error(fmt::format("inverse mixtures have {} materials, the printer has {}",
+                            inverse.materials, n));
+  const auto steps = static_cast<std::int64_t>(inverse.rows());
+  if (target_lab.size() != static_cast<std::size_t>(steps) * 3)
+    throw Error(
+        fmt::format("{} target colours for {} inverse mixtures", target_lab.size() / 3, steps));
+  if (options.segment_steps < 0 || options.warmup < 0)
+    throw Error("policy rollout: segment_steps and warmup must be >= 0");
+  int threads = options.threads > 0
+                    ? options.threads
+                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  Mixtures out(static_cast<std::size_t>(steps), n);
+  PolicyRunStats local;
+  if (steps == 0) {
+    if (stats) *stats = local;
+    return out;
+  }
+  const Sequence seq{target_lab.data(), inverse.w.data(), steps};
+  const std::int64_t seg =
+      options.segment_steps == 0 ? steps : std::min(options.segment_steps, steps);
+  const auto k_count = static_cast<int>((steps + seg - 1) / seg);
+  local.segments = k_count;
+  auto begin_of = [&](int k) { return std::min(steps, static_cast<std::int64_t>(k) * seg); };
+
+  BatchEnv env(impl_->info.observation, km, nozzle, k_count);
+  std::vector<float> mean(static_cast<std::size_t>(k_count) * n);
+  std::vector<double> commands(static_cast<std::size_t>(k_count) * n);
+  auto all_done = [&] {
+    for (int k = 0; k < k_count; ++k)
+      if (!env.done(k)) return false;
+    return true;
+  };
+  const int state_size = env.state_size();
+
+  // Guesses of each segment's start state: the policy run over the warm-up before it.
+  std::vector<double> guess(static_cast<std::size_t>(k_count) * state_size);
+  for (int k = 0; k < k_count; ++k)
+    env.Start(k, seq, std::max<std::int64_t>(0, begin_of(k) - options.warmup), begin_of(k));
+  while (!all_done()) {
+    Act(env.window(), env.extra(), k_count, mean.data(), threads);
+    env.Step(mean.data(), nullptr, nullptr, nullptr);
+  }
+  for (int k = 0; k < k_count; ++k) {
+    auto s = env.state(k);
+    std::copy(s.begin(), s.end(), guess.begin() + static_cast<std::ptrdiff_t>(k) * state_size);
+  }
+  // First run: every segment from its guess (segment 0 from the true reset state).
+  for (int k = 0; k < k_count; ++k)
+    env.Start(k, seq, begin_of(k), begin_of(k + 1),
+              k == 0 ? nullptr : guess.data() + static_cast<std::size_t>(k) * state_size);
+  std::vector<std::int64_t> at(k_count);
+  while (!all_done()) {
+    for (int k = 0; k < k_count; ++k) at[k] = env.step(k);
+    Act(env.window(), env.extra(), k_count, mean.data(), threads);
+    env.Step(mean.data(), commands.data(), nullptr, nullptr);
+    for (int k = 0; k < k_count; ++k)
+      if (at[k] < begin_of(k + 1))
+        std::copy(commands.begin() + k * n, commands.begin() + (k + 1) * n, out.row(at[k]).begin());
+  }
+  std::vector<double> end_state(static_cast<std::size_t>(k_count) * state_size);
+  for (int k = 0; k < k_count; ++k) {
+    auto s = env.state(k);
+    std::copy(s.begin(), s.end(), end_state.begin() + static_cast<std::ptrdiff_t>(k) * state_size);
+  }
+  // Repair, in path order: a segment whose guess was not the true start state is re-run from
+  // the true state, beside a shadow nozzle that replays the first run's commands from the
+  // guess; once both states agree bit for bit the rest of the first run is exact.
+  BatchEnv one(impl_->info.observation, km, nozzle, 1);
+  BatchEnv shadow(impl_->info.observation, km, nozzle, 1);
+  std::vector<double> truth(end_state.begin(), end_state.begin() + state_size);
+  std::vector<float> action(n);
+  std::vector<double> u(n);
+  for (int k = 1; k < k_count; ++k) {
+    const double* g = guess.data() + static_cast<std::size_t>(k) * state_size;
+    const double* e = end_state.data() + static_cast<std::size_t>(k) * state_size;
+    if (std::memcmp(truth.data(), g, sizeof(double) * state_size) == 0) {
+      std::copy(e, e + state_size, truth.begin());
+      continue;
+    }
+    ++local.rerun_segments;
+    one.Start(0, seq, begin_of(k), begin_of(k + 1), truth.data());
+    shadow.Start(0, seq, begin_of(k), begin_of(k + 1), g);
+    bool met = false;
+    while (!one.done(0)) {
+      if (std::memcmp(one.state(0).data(), shadow.state(0).data(), sizeof(double) * state_size) ==
+          0) {
+        met = true;
+        break;
+      }
+      const std::int64_t t = one.step(0);
+      // The shadow replays the first run's command (exactly: an action of zero correction
+      // would not reproduce it, so it is stepped with the stored command itself).
+      shadow.Advance(0, out.row(t).data());
+      Act(one.window(), one.extra(), 1, action.data(), 1);
+      one.Step(action.data(), u.data(), nullptr, nullptr);
+      std::copy(u.begin(), u.end(), out.row(t).begin());
+      ++local.rerun_steps;
+    }
+    if (met) {
+      std::copy(e, e + state_size, truth.begin());
+    } else {
+      ++local.unconverged;
+      auto s = one.state(0);
+      std::copy(s.begin(), s.end(), truth.begin());
+    }
+  }
+  if (stats) *stats = local;
+  return out;
+}
+
+}  // namespace fusedep::learn
