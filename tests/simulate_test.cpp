@@ -283,7 +283,7 @@ TEST_F(SimulateTest, RejectsMismatchedInput) {
   EXPECT_NO_THROW(Simulate(path, u, *km_, p));
 }
 
-TEST(QuantizeSrgb, RoundsClampsAndMapsNanToZero) {
+TEST(SimulateQuantize, RoundsClampsAndMapsNanToZero) {
   const float nan = std::numeric_limits<float>::quiet_NaN();
   const std::vector<float> v = {0.0f, 1.0f, -0.25f, 1.5f,          0.2f,          100.0f / 255.0f,
                                 nan,  0.5f, 0.999f, 1.4f / 255.0f, 1.6f / 255.0f, 254.4f / 255.0f};
