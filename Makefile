@@ -15,9 +15,9 @@ build: deps
 	@cmake --build $(BUILD) -j $(JOBS)
 
 run: build
-	@mkdir -p out
-	$(BUILD)/fusedep gamut $(SAMPLE) -o out/gamut.png
-	@echo "Gamut-mapped sample written to out/gamut.png"
+	$(BUILD)/fusedep print $(SAMPLE) -o out/astronaut --controller delay
+	@echo "Look at out/astronaut/: target.png (gamut-mapped target), print.png (simulated print),"
+	@echo "metrics.json (PSNR, SSIM, DeltaE), feedrates.csv and print.gcode (for the printer)."
 
 test: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)

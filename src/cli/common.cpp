@@ -80,6 +80,18 @@ GamutMap LoadGamut(const Materials& materials, const CommonOptions& o) {
   return map;
 }
 
+std::filesystem::path DefaultPrinterPath() { return DataFile("printers/mixing-5.json"); }
+
+void AddControllerOptions(CLI::App* cmd, ControllerOptions& o) {
+  cmd->add_option("--policy", o.policy,
+                  "Policy file of the learned controller (default: the "
+                  "bundled models/default-policy.pt)");
+  cmd->add_option("--delay-feedback", o.delay.feedback,
+                  "delay controller: weight of its closed-loop correction in [0, 1] (0: the "
+                  "plain shift by the delay)")
+      ->capture_default_str();
+}
+
 Image LoadTargetImage(const std::string& path, int width) {
   Image img = LoadImage(path);
   if (width > 0) img = ResizeToWidth(img, width);

@@ -5,6 +5,7 @@
 
 #include "color/gamut.h"
 #include "color/materials.h"
+#include "control/controller.h"
 #include "image/image.h"
 #include "print/nozzle.h"
 
@@ -36,8 +37,42 @@ GamutMap LoadGamut(const Materials& materials, const CommonOptions& options);
 // Loads an image and, when width > 0, resizes it to that width.
 Image LoadTargetImage(const std::string& path, int width);
 
+// The default printer description, data/printers/mixing-5.json.
+std::filesystem::path DefaultPrinterPath();
+
+// Adds the options of the controllers (--policy, and those of optimal) to a subcommand.
+void AddControllerOptions(CLI::App* cmd, ControllerOptions& options);
+
+// `fusedep print`: its arguments, and what it computed.
+struct PrintArgs {
+  std::string image;
+  std::string output = "out";
+  std::string controller = "delay";
+  int width = 0;
+  std::string printer;       // empty: DefaultPrinterPath()
+  std::string gcode_flavor;  // empty: the printer file's
+  NozzleParams nozzle;
+  ControllerOptions controller_options;
+  CommonOptions common;
+  ControllerProgressFn progress;
+};
+struct PrintResult {
+  int width = 0, height = 0;
+  double psnr = 0, ssim = 0, de76 = 0, de2000 = 0;
+  double seconds = 0, plan_seconds = 0;
+  Image target, print;  // target.png and print.png
+};
+// Runs the whole print job and writes its outputs into a.output (each file atomically, after
+// everything has been computed). Metrics compare target.png with print.png.
+PrintResult PrintImage(const PrintArgs& a);
+
 // Registration of each subcommand (one file each).
 void RegisterGamutCommand(CLI::App& app);
 void RegisterSimulateCommand(CLI::App& app);
+void RegisterPrintCommand(CLI::App& app);
+#ifdef FUSEDEP_HAS_LEARN
+void RegisterTrainCommand(CLI::App& app);
+void RegisterLearnedController();  // adds "learned" to the controller registry
+#endif
 
 }  // namespace fusedep::cli

@@ -16,6 +16,11 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   fusedep::cli::RegisterGamutCommand(app);
   fusedep::cli::RegisterSimulateCommand(app);
+  fusedep::cli::RegisterPrintCommand(app);
+#ifdef FUSEDEP_HAS_LEARN
+  fusedep::cli::RegisterTrainCommand(app);
+  fusedep::cli::RegisterLearnedController();
+#endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -68,6 +68,13 @@ fs::path DataFile(const std::string& rel) {
   return fs::path("data") / rel;
 }
 
+fs::path ProjectFile(const std::string& rel) {
+  const fs::path built_in = fs::path(FUSEDEP_DATA_DIR).parent_path() / rel;
+  std::error_code ec;
+  if (!std::string_view(FUSEDEP_DATA_DIR).empty() && fs::exists(built_in, ec)) return built_in;
+  return fs::path(rel);
+}
+
 std::uint64_t Fnv1a64(std::string_view bytes, std::uint64_t seed) {
   std::uint64_t h = seed;
   for (unsigned char c : bytes) {

@@ -26,6 +26,8 @@ std::uint64_t Fnv1a64(std::string_view bytes, std::uint64_t seed = 0xcbf29ce4842
 // A file shipped in the source tree's data/ folder (materials, printers, samples): the built-in
 // absolute path when it exists, else `rel` relative to data/ in the working directory.
 std::filesystem::path DataFile(const std::string& rel);
+// A file of the source tree outside data/ (configs/, models/), found the same way.
+std::filesystem::path ProjectFile(const std::string& rel);
 
 // Reports progress of a long computation as a fraction in [0, 1]; may be empty.
 using ProgressFn = std::function<void(double fraction)>;

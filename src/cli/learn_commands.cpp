@@ -1,0 +1,113 @@
+// The learning commands: `fusedep train` and the "learned" controller (a trained PPO policy run
+// along the path). Built only with the learning layer (FUSEDEP_HAS_LEARN).
+#ifdef FUSEDEP_HAS_LEARN
+#include <fmt/format.h>
+
+#include <cmath>
+
+#include "cli/common.h"
+#include "cli/progress.h"
+#include "learn/policy.h"
+#include "learn/train.h"
+#include "util/error.h"
+
+namespace fusedep::cli {
+
+namespace {
+
+// The "learned" controller: the policy (ControllerOptions::policy, else the bundled default)
+// produces every command of the path; the policy checks that it suits the materials and nozzle.
+class LearnedController : public Controller {
+ public:
+  explicit LearnedController(const ControllerOptions& options)
+      : policy_(learn::LoadPolicy(options.policy.empty() ? learn::DefaultPolicyPath()
+                                                         : std::filesystem::path(options.policy))),
+        threads_(options.threads) {}
+  std::string name() const override { return "learned"; }
+
+ protected:
+  Mixtures DoPlan(const Job& job, const ControllerProgressFn& progress) override {
+    policy_.CheckCompatible(job.materials(), job.nozzle);
+    learn::PolicyRunOptions run;
+    run.threads = threads_;
+    if (progress) progress(0.0, "");
+    Mixtures u = policy_.Commands(job.target_lab, job.inverse, *job.km, job.nozzle, run);
+    if (progress) progress(1.0, "");
+    return u;
+  }
+
+ private:
+  learn::Policy policy_;
+  int threads_;
+};
+
+struct TrainArgs {
+  std::string config, output;
+  bool resume = false;
+  int threads = 0;
+  std::int64_t stop_after = 0;
+};
+
+void RunTrain(const TrainArgs& a) {
+  learn::TrainConfig config = learn::LoadTrainConfig(
+      a.config.empty() ? ProjectFile("configs/default.json") : std::filesystem::path(a.config));
+  if (a.threads > 0) config.threads = a.threads;
+  ApplyThreads(config.threads);
+  std::unique_ptr<ProgressBar> bar;
+  learn::TrainOptions options;
+  options.stop_after = a.stop_after;
+  auto progress = [&](const learn::TrainProgress& p) {
+    if (p.stage == "setup") {
+      if (!p.note.empty()) fmt::print(stderr, "{}\n", p.note);
+      return;
+    }
+    if (!bar) bar = std::make_unique<ProgressBar>("train", double(p.iterations), "it");
+    std::string note =
+        fmt::format("{:.0f} steps/s  reward {:.3f}", p.steps_per_second, p.mean_reward);
+    if (p.val_de76 >= 0) note += fmt::format("  val DeltaE76 {:.2f}", p.val_de76);
+    bar->Update(double(p.iteration), note);
+  };
+  const learn::TrainResult r = learn::Train(config, a.output, a.resume, progress, options);
+  if (bar) bar->Finish();
+  if (!r.finished) {
+    fmt::print("{}: stopped after iteration {} ({} env steps, {:.0f} s); continue with --resume\n",
+               a.output, r.iterations, r.env_steps, r.seconds);
+    return;
+  }
+  fmt::print("{}: trained {} iterations, {} env steps in {:.0f} s -> {}\n", a.output, r.iterations,
+             r.env_steps, r.seconds, r.policy.string());
+  fmt::print(
+      "  validation: policy PSNR {:.2f} dB / DeltaE76 {:.2f}; naive {:.2f} / {:.2f}; "
+      "shift rule {:.2f} / {:.2f}\n",
+      r.val_psnr, r.val_de76, r.naive_psnr, r.naive_de76, r.shift_psnr, r.shift_de76);
+}
+
+}  // namespace
+
+void RegisterLearnedController() {
+  RegisterController("learned", [](const ControllerOptions& options) {
+    return std::unique_ptr<Controller>(new LearnedController(options));
+  });
+}
+
+void RegisterTrainCommand(CLI::App& app) {
+  auto args = std::make_shared<TrainArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "train", "Train a deposition policy with PPO in the simulated printer (the paper's method)");
+  cmd->add_option("--config", args->config,
+                  "Training configuration (JSON; keys in docs/learning.md); default: "
+                  "configs/default.json");
+  cmd->add_option("-o,--output", args->output,
+                  "Run folder: curve.csv, curve.svg, checkpoints, policy.pt")
+      ->required();
+  cmd->add_flag("--resume", args->resume, "Continue from the run folder's last checkpoint");
+  cmd->add_option("--threads", args->threads, "Worker threads (overrides the config's)")
+      ->check(CLI::Range(0, 1024));
+  cmd->add_option("--stop-after", args->stop_after,
+                  "Stop after this many iterations (then --resume continues)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->callback([args] { RunTrain(*args); });
+}
+
+}  // namespace fusedep::cli
+#endif  // FUSEDEP_HAS_LEARN

@@ -1,0 +1,181 @@
+// `fusedep print IMAGE -o DIR`: plan the feed rates for an image, simulate and score the print,
+// and write the target, the simulated print, the feed rates, G-code and metrics.
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "cli/common.h"
+#include "cli/progress.h"
+#include "control/controller.h"
+#include "eval/metrics.h"
+#include "fusedep/version.h"
+#include "print/feedrates.h"
+#include "print/gcode.h"
+#include "print/printer.h"
+#include "print/simulate.h"
+#include "util/error.h"
+#include "util/files.h"
+
+namespace fusedep::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+std::vector<float> ToFloat(const Image& img) {
+  std::vector<float> out(img.rgb.size());
+  for (std::size_t i = 0; i < out.size(); ++i) out[i] = img.rgb[i] / 255.0f;
+  return out;
+}
+
+// A finite number, or null in JSON (PSNR of identical images is +infinity; SSIM of an image
+// smaller than its window is undefined).
+nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+
+}  // namespace
+
+PrintResult PrintImage(const PrintArgs& a) {
+  const auto start = Clock::now();
+  PrintResult r;
+  const Image source = LoadTargetImage(a.image, a.width);
+  const Materials materials = LoadMaterialsOption(a.common);
+  CheckNozzle(a.nozzle, materials);
+  const fs::path printer_file = a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer);
+  const PrinterDescription printer = LoadPrinter(printer_file);
+  const GcodeFlavor flavor =
+      a.gcode_flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.gcode_flavor);
+  auto controller = MakeController(a.controller, a.controller_options);
+  if (printer.bed_size) {  // fail before the work, not after it
+    const double x = printer.origin[0] + source.width * printer.pixel_pitch;
+    const double y = printer.origin[1] + source.height * printer.pixel_pitch;
+    if (x > (*printer.bed_size)[0] || y > (*printer.bed_size)[1])
+      throw Error(fmt::format(
+          "{}: a {}x{} px print at {} mm a pixel reaches X{:.1f} Y{:.1f}, outside the {} x {} mm "
+          "bed; print smaller (--width) or use a printer file with a smaller pixel_pitch",
+          printer_file.string(), source.width, source.height, printer.pixel_pitch, x, y,
+          (*printer.bed_size)[0], (*printer.bed_size)[1]));
+  }
+
+  const GamutMap gamut = LoadGamut(materials, a.common);
+  const GamutMapped mapped = gamut.Map(source);
+  const Path path = Path::Serpentine(source.width, source.height);
+  const KubelkaMunk& km = gamut.km();
+
+  Job job;
+  job.path = &path;
+  job.km = &km;
+  job.nozzle = a.nozzle;
+  job.target_lab = path.ToPathOrder(mapped.lab, 3);
+  job.inverse = Mixtures(static_cast<std::size_t>(path.steps()), km.materials());
+  job.inverse.w = path.ToPathOrder(mapped.mixtures.w, km.materials());
+
+  const auto plan_start = Clock::now();
+  const Mixtures commands = controller->Plan(job, a.progress);
+  r.plan_seconds = Seconds(plan_start);
+
+  const Canvas canvas = Simulate(path, commands, km, a.nozzle);
+  r.target = QuantizeSrgb(mapped.srgb, source.width, source.height);
+  r.print = QuantizeSrgb(canvas.srgb, canvas.width, canvas.height);
+  const std::vector<float> target_f = ToFloat(r.target), print_f = ToFloat(r.print);
+  r.psnr = Psnr(target_f, print_f);
+  // SSIM needs at least one whole 11x11 window; smaller prints report it as null.
+  r.ssim = source.width >= 11 && source.height >= 11
+               ? Ssim(target_f, print_f, source.width, source.height)
+               : std::numeric_limits<double>::quiet_NaN();
+  r.de76 = MeanDeltaE76(target_f, print_f);
+  r.de2000 = MeanDeltaE2000(target_f, print_f);
+  r.width = source.width;
+  r.height = source.height;
+
+  // Everything is computed before anything is written: a failure leaves no partial output.
+  const std::string csv = FeedRatesCsv(path, commands, materials.Names());
+  const std::string gcode = WriteGcode(printer, path, commands, materials.Names(), flavor);
+  r.seconds = Seconds(start);
+  nlohmann::json m;
+  m["image"] = a.image;
+  m["controller"] = a.controller;
+  m["width"] = r.width;
+  m["height"] = r.height;
+  m["psnr"] = Number(r.psnr);
+  m["ssim"] = Number(r.ssim);
+  m["de76"] = r.de76;
+  m["de2000"] = r.de2000;
+  m["seconds"] = r.seconds;
+  m["plan_seconds"] = r.plan_seconds;
+  m["nozzle"] = {{"xi", a.nozzle.xi},
+                 {"delay", a.nozzle.delay},
+                 {"default_mixture", ResolvedDefaultMixture(a.nozzle, materials.size())}};
+  m["materials"] = {{"file", materials.source},
+                    {"name", materials.name},
+                    {"names", materials.Names()},
+                    {"hash", fmt::format("{:016x}", materials.hash)}};
+  m["printer"] = {{"file", printer_file.string()}, {"gcode_flavor", GcodeFlavorName(flavor)}};
+  m["path"] = path.name();
+  m["metrics_on"] = "target.png vs print.png (8-bit sRGB / 255)";
+  m["fusedep_version"] = kVersion;
+
+  const fs::path dir = a.output;
+  SavePng(dir / "target.png", r.target);
+  SavePng(dir / "print.png", r.print);
+  WriteFileAtomically(dir / "feedrates.csv", csv);
+  WriteFileAtomically(dir / "print.gcode", gcode);
+  WriteFileAtomically(dir / "metrics.json", m.dump(2) + "\n");
+  return r;
+}
+
+namespace {
+
+void RunPrint(const PrintArgs& a) {
+  ApplyThreads(a.common.threads);
+  const PrintResult r = PrintImage(a);
+  fmt::print(
+      "{}: {} controller, {}x{} px: PSNR {:.2f} dB, SSIM {:.4f}, DeltaE76 {:.2f}, "
+      "DeltaE2000 {:.2f} ({:.2f} s)\n",
+      a.output, a.controller, r.width, r.height, r.psnr, r.ssim, r.de76, r.de2000, r.seconds);
+  fmt::print("  wrote target.png, print.png, feedrates.csv, print.gcode, metrics.json\n");
+}
+
+}  // namespace
+
+void RegisterPrintCommand(CLI::App& app) {
+  auto args = std::make_shared<PrintArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "print", "Plan the feed rates for an image, simulate and score the print, write G-code");
+  cmd->add_option("IMAGE", args->image, "Target image (PNG or JPEG)")->required();
+  cmd->add_option("-o,--output", args->output, "Output folder")->capture_default_str();
+  cmd->add_option("--controller", args->controller,
+                  "learned, optimal, delay, naive or sublayer (see README)")
+      ->capture_default_str();
+  cmd->add_option("--width", args->width, "Print at this width in pixels (default: the image's)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--printer", args->printer,
+                  "Printer description (JSON); default: " + DefaultPrinterPath().string());
+  cmd->add_option("--gcode-flavor", args->gcode_flavor,
+                  "marlin or rrf: overrides the printer file's gcode_flavor");
+  AddNozzleOptions(cmd, args->nozzle);
+  AddControllerOptions(cmd, args->controller_options);
+  AddCommonOptions(cmd, args->common);
+  cmd->callback([args] {
+    PrintArgs a = *args;
+    // A bar only for controllers that take a while (reported after the first half second).
+    std::unique_ptr<ProgressBar> bar;
+    const auto started = Clock::now();
+    a.progress = [&bar, &a, started](double fraction, const std::string& note) {
+      if (!bar && Seconds(started) < 0.5) return;
+      if (!bar) bar = std::make_unique<ProgressBar>(a.controller + " controller", 1.0, "");
+      bar->Update(fraction, note);
+    };
+    RunPrint(a);
+  });
+}
+
+}  // namespace fusedep::cli

@@ -1,0 +1,181 @@
+// Whole-program tests of `fusedep print` and `fusedep simulate`: the outputs, the bit-exact
+// re-simulation of the written feed rates, recorded parameters, and bad input giving a clear
+// error, a non-zero exit and no output files.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "eval/metrics.h"
+#include "image/image.h"
+#include "support/run_cli.h"
+#include "support/temp_dir.h"
+
+namespace fusedep {
+namespace {
+
+using testing::Quote;
+using testing::RunFusedep;
+
+const std::string kSamples = std::string(FUSEDEP_SOURCE_DIR) + "/data/samples/";
+
+std::string Slurp(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::vector<float> ToFloat(const Image& img) {
+  std::vector<float> out(img.rgb.size());
+  for (std::size_t i = 0; i < out.size(); ++i) out[i] = img.rgb[i] / 255.0f;
+  return out;
+}
+
+class CliPrintTest : public ::testing::Test {
+ protected:
+  std::string Env() const { return "FUSEDEP_CACHE_DIR=" + Quote((dir_ / "cache").string()); }
+  testing::CliResult Print(const std::string& image, const std::string& out,
+                           const std::string& extra, int width = 40) const {
+    return RunFusedep("print " + Quote(kSamples + image) + " -o " + Quote((dir_ / out).string()) +
+                          " --lut-grid 9 --width " + std::to_string(width) + " " + extra,
+                      Env());
+  }
+  testing::CliResult Simulate(const std::string& csv, const std::string& png,
+                              const std::string& extra = "") const {
+    return RunFusedep(
+        "simulate " + Quote(csv) + " -o " + Quote((dir_ / png).string()) + " " + extra, Env());
+  }
+  nlohmann::json Metrics(const std::string& out) const {
+    return nlohmann::json::parse(Slurp(dir_ / out / "metrics.json"));
+  }
+  testing::TempDir dir_;
+};
+
+TEST_F(CliPrintTest, WritesEveryOutputAndResimulatesBitForBit) {
+  const auto r = Print("coffee.png", "p", "--controller delay");
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const char* f : {"target.png", "print.png", "feedrates.csv", "print.gcode", "metrics.json"})
+    EXPECT_TRUE(std::filesystem::exists(dir_ / "p" / f)) << f;
+  const auto s = Simulate((dir_ / "p" / "feedrates.csv").string(), "resim.png");
+  ASSERT_EQ(s.status, 0) << s.output;
+  EXPECT_EQ(Slurp(dir_ / "resim.png").size() > 0, true);
+  const Image a = LoadImage(dir_ / "p" / "print.png"), b = LoadImage(dir_ / "resim.png");
+  EXPECT_EQ(a.width, b.width);
+  EXPECT_EQ(a.rgb, b.rgb);
+}
+
+TEST_F(CliPrintTest, MetricsDescribeTheWrittenImages) {
+  ASSERT_EQ(Print("chelsea.png", "p", "--controller naive --xi 0.7 --delay 3").status, 0);
+  const auto m = Metrics("p");
+  EXPECT_EQ(m["controller"], "naive");
+  EXPECT_EQ(m["width"], 40);
+  EXPECT_DOUBLE_EQ(m["nozzle"]["xi"].get<double>(), 0.7);
+  EXPECT_EQ(m["nozzle"]["delay"], 3);
+  EXPECT_EQ(m["materials"]["names"].size(), 5u);
+  const Image t = LoadImage(dir_ / "p" / "target.png"), p = LoadImage(dir_ / "p" / "print.png");
+  EXPECT_EQ(m["height"].get<int>(), t.height);
+  EXPECT_NEAR(m["psnr"].get<double>(), Psnr(ToFloat(t), ToFloat(p)), 1e-9);
+  EXPECT_NEAR(m["ssim"].get<double>(), Ssim(ToFloat(t), ToFloat(p), t.width, t.height), 1e-9);
+  EXPECT_NEAR(m["de76"].get<double>(), MeanDeltaE76(ToFloat(t), ToFloat(p)), 1e-9);
+  // The same nozzle options reproduce print.png; other ones do not.
+  const std::string csv = (dir_ / "p" / "feedrates.csv").string();
+  ASSERT_EQ(Simulate(csv, "same.png", "--xi 0.7 --delay 3").status, 0);
+  EXPECT_EQ(LoadImage(dir_ / "same.png").rgb, p.rgb);
+  ASSERT_EQ(Simulate(csv, "other.png", "--xi 0.6 --delay 5").status, 0);
+  EXPECT_NE(LoadImage(dir_ / "other.png").rgb, p.rgb);
+}
+
+TEST_F(CliPrintTest, DelayBeatsNaiveOnTheSamples) {
+  for (const char* img : {"astronaut.png", "coffee.png", "chelsea.png"}) {
+    ASSERT_EQ(Print(img, "naive", "--controller naive").status, 0);
+    ASSERT_EQ(Print(img, "delay", "--controller delay").status, 0);
+    const auto n = Metrics("naive"), d = Metrics("delay");
+    EXPECT_GT(d["psnr"].get<double>(), n["psnr"].get<double>()) << img;
+    EXPECT_GT(d["ssim"].get<double>(), n["ssim"].get<double>()) << img;
+    EXPECT_LT(d["de76"].get<double>(), n["de76"].get<double>()) << img;
+    EXPECT_LT(d["de2000"].get<double>(), n["de2000"].get<double>()) << img;
+  }
+}
+
+TEST_F(CliPrintTest, TinyPrintsReportSsimAsNull) {
+  ASSERT_EQ(Print("coffee.png", "tiny", "", 8).status, 0);
+  const auto m = Metrics("tiny");
+  EXPECT_TRUE(m["ssim"].is_null());
+  EXPECT_TRUE(m["psnr"].is_number());
+}
+
+TEST_F(CliPrintTest, GcodeFlavours) {
+  ASSERT_EQ(Print("coffee.png", "rrf", "--gcode-flavor rrf").status, 0);
+  EXPECT_NE(Slurp(dir_ / "rrf" / "print.gcode").find("M567"), std::string::npos);
+  ASSERT_EQ(Print("coffee.png", "marlin", "--gcode-flavor marlin").status, 0);
+  EXPECT_EQ(Slurp(dir_ / "marlin" / "print.gcode").find("M567"), std::string::npos);
+}
+
+TEST_F(CliPrintTest, BadPrintOptionsLeaveNoOutput) {
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"--controller bogus", "unknown controller"},
+      {"--gcode-flavor klipper", "klipper"},
+      {"--xi 0", "xi"},
+      {"--xi 1.5", "xi"},
+      {"--delay -1", "delay"},
+      {"--default-mixture 0.5,0.5,0.5,0,0", "default"},
+      {"--printer /nonexistent/printer.json", "printer.json"},
+  };
+  for (const auto& [opts, message] : cases) {
+    const auto r = Print("coffee.png", "bad", opts);
+    EXPECT_NE(r.status, 0) << opts;
+    EXPECT_NE(r.output.find(message), std::string::npos) << opts << ": " << r.output;
+    EXPECT_FALSE(std::filesystem::exists(dir_ / "bad")) << opts;
+  }
+  // An absurd size.
+  const auto r = RunFusedep("print " + Quote(kSamples + "coffee.png") + " -o " +
+                                Quote((dir_ / "big").string()) + " --width 100000",
+                            Env());
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("limit"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "big"));
+}
+
+TEST_F(CliPrintTest, BadFeedRateFilesLeaveNoOutput) {
+  ASSERT_EQ(Print("coffee.png", "p", "", 8).status, 0);
+  const std::string good = Slurp(dir_ / "p" / "feedrates.csv");
+  std::vector<std::string> lines;
+  std::stringstream ss(good);
+  for (std::string l; std::getline(ss, l);) lines.push_back(l);
+  auto join = [](const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& l : v) s += l + "\n";
+    return s;
+  };
+  auto replace_row = [&](std::size_t i, const std::string& row) {
+    auto v = lines;
+    v[i] = row;
+    return join(v);
+  };
+  auto without_last = lines;
+  without_last.pop_back();
+  auto with_extra = lines;
+  with_extra.push_back(std::to_string(lines.size() - 1) + ",9,0,0.2,0.2,0.2,0.2,0.2");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {replace_row(3, "2,0,2,0.2,0.2,0.2,0.2"), "columns"},
+      {replace_row(3, "2,0,2,0.5,0.2,0.2,0.2,0.2"), "simplex"},
+      {replace_row(3, "2,0,2,nan,0.2,0.2,0.2,0.2"), "finite"},
+      {join(without_last), "rows"},
+      {join(with_extra), "rows"},
+      {"step,row,col,a,b,c,d,e\n0,0,0,1,0,0,0,0\n", "do not match the materials"},
+  };
+  int k = 0;
+  for (const auto& [csv, message] : cases) {
+    const std::string file = (dir_ / ("bad" + std::to_string(k++) + ".csv")).string();
+    std::ofstream(file) << csv;
+    const auto r = Simulate(file, "canvas.png");
+    EXPECT_NE(r.status, 0) << message;
+    EXPECT_NE(r.output.find(message), std::string::npos) << message << ": " << r.output;
+    EXPECT_FALSE(std::filesystem::exists(dir_ / "canvas.png")) << message;
+  }
+}
+
+}  // namespace
+}  // namespace fusedep
