@@ -10,8 +10,12 @@
 #include <cmath>
 #include <cstdint>
 #include <exception>
+#include <iterator>
 #include <limits>
+#include <memory>
 #include <mutex>
+#include <nlohmann/json.hpp>
+#include <string>
 #include <type_traits>
 #include <utility>
 
@@ -858,25 +862,12 @@ void CheckInputs(const KubelkaMunk& km, const NozzleParams& nozzle,
 }
 
 void CheckOptions(const OptimalOptions& o, const NozzleParams& nozzle) {
-  if (o.iterations < 0)
-    throw Error(fmt::format("optimal: iterations must be >= 0, got {}", o.iterations));
-  if (!(o.tolerance >= 0.0))
-    throw Error(fmt::format("optimal: tolerance must be >= 0, got {}", o.tolerance));
-  if (o.horizon < 0)
-    throw Error(fmt::format("optimal: horizon must be >= 0 pixels, got {}", o.horizon));
+  Validate(o);
   if (o.horizon > 0 && o.horizon <= nozzle.delay)
     throw Error(fmt::format(
         "optimal: horizon {} must exceed the nozzle delay {} (the first {} pixels ahead are "
         "already fixed by commands in flight)",
         o.horizon, nozzle.delay, nozzle.delay));
-  if (o.horizon_iterations < 1)
-    throw Error(
-        fmt::format("optimal: horizon_iterations must be >= 1, got {}", o.horizon_iterations));
-  if (o.chunk_steps < 0)
-    throw Error(fmt::format("optimal: chunk_steps must be >= 0, got {}", o.chunk_steps));
-  if (!(o.overlap_tolerance > 0.0 && o.overlap_tolerance < 1.0))
-    throw Error(
-        fmt::format("optimal: overlap_tolerance must be in (0, 1), got {}", o.overlap_tolerance));
 }
 
 // Advances the chamber `state` over commands v[from, to) (zero-delay form).
@@ -1023,6 +1014,139 @@ Mixtures Optimize(const KubelkaMunk& km, const NozzleParams& nozzle,
 }
 
 }  // namespace
+
+namespace {
+
+struct SolverName {
+  OptimalSolver solver;
+  const char* name;
+};
+constexpr SolverName kSolverNames[] = {{OptimalSolver::kGaussNewton, "gauss-newton"},
+                                       {OptimalSolver::kSpg, "spg"}};
+
+const char* NameOf(OptimalSolver solver) {
+  for (const SolverName& s : kSolverNames)
+    if (s.solver == solver) return s.name;
+  return "?";
+}
+
+template <class T>
+void ReadOption(const nlohmann::json& json, const char* key, T& out) {
+  const auto it = json.find(key);
+  if (it == json.end()) return;
+  try {
+    out = it->get<T>();
+  } catch (const nlohmann::json::exception&) {
+    throw Error(fmt::format("optimal options: {} has the wrong type ({})", key, it->type_name()));
+  }
+}
+
+class OptimalController : public Controller {
+ public:
+  OptimalController(const ControllerOptions& options, const OptimalOptions& optimal)
+      : options_(options), optimal_(optimal) {
+    if (optimal_.threads == 0) optimal_.threads = options.threads;
+  }
+  std::string name() const override { return "optimal"; }
+
+ protected:
+  Mixtures DoPlan(const Job& job, const ControllerProgressFn& progress) override {
+    const Mixtures warm = MakeDelayController(options_)->Plan(job);
+    OptimalProgressFn report;
+    if (progress)
+      report = [&progress](double fraction, double objective) {
+        progress(fraction, fmt::format("J {:.4g}", objective));
+      };
+    Mixtures u =
+        OptimizeCommands(*job.km, job.nozzle, job.target_lab, warm, optimal_, nullptr, report);
+    if (progress) progress(1.0, "");
+    return u;
+  }
+
+ private:
+  ControllerOptions options_;
+  OptimalOptions optimal_;
+};
+
+}  // namespace
+
+void Validate(const OptimalOptions& o) {
+  if (o.iterations < 0)
+    throw Error(fmt::format("optimal: iterations must be >= 0, got {}", o.iterations));
+  if (!(o.tolerance >= 0.0))
+    throw Error(fmt::format("optimal: tolerance must be >= 0, got {}", o.tolerance));
+  if (o.horizon < 0)
+    throw Error(fmt::format("optimal: horizon must be >= 0 pixels, got {}", o.horizon));
+  if (o.horizon_iterations < 1)
+    throw Error(
+        fmt::format("optimal: horizon_iterations must be >= 1, got {}", o.horizon_iterations));
+  if (o.chunk_steps < 0)
+    throw Error(fmt::format("optimal: chunk_steps must be >= 0, got {}", o.chunk_steps));
+  if (o.threads < 0) throw Error(fmt::format("optimal: threads must be >= 0, got {}", o.threads));
+  if (!(o.overlap_tolerance > 0.0 && o.overlap_tolerance < 1.0))
+    throw Error(
+        fmt::format("optimal: overlap_tolerance must be in (0, 1), got {}", o.overlap_tolerance));
+}
+
+OptimalOptions OptimalOptionsFromJson(const nlohmann::json& json) {
+  if (!json.is_object())
+    throw Error(fmt::format("optimal options: expected a JSON object, got {}", json.type_name()));
+  static const char* const kKeys[] = {
+      "solver",      "iterations",        "tolerance", "horizon", "horizon_iterations",
+      "chunk_steps", "overlap_tolerance", "threads"};
+  for (const auto& item : json.items())
+    if (std::find_if(std::begin(kKeys), std::end(kKeys),
+                     [&](const char* k) { return item.key() == k; }) == std::end(kKeys))
+      throw Error(fmt::format("optimal options: unknown key '{}'", item.key()));
+  OptimalOptions o;
+  if (const auto it = json.find("solver"); it != json.end()) {
+    std::string name;
+    ReadOption(json, "solver", name);
+    bool found = false;
+    for (const SolverName& s : kSolverNames)
+      if (name == s.name) {
+        o.solver = s.solver;
+        found = true;
+      }
+    if (!found)
+      throw Error(
+          fmt::format("optimal options: unknown solver '{}' (valid: gauss-newton, spg)", name));
+  }
+  ReadOption(json, "iterations", o.iterations);
+  ReadOption(json, "tolerance", o.tolerance);
+  ReadOption(json, "horizon", o.horizon);
+  ReadOption(json, "horizon_iterations", o.horizon_iterations);
+  ReadOption(json, "chunk_steps", o.chunk_steps);
+  ReadOption(json, "overlap_tolerance", o.overlap_tolerance);
+  ReadOption(json, "threads", o.threads);
+  Validate(o);
+  return o;
+}
+
+nlohmann::json ToJson(const OptimalOptions& o) {
+  return {{"solver", NameOf(o.solver)},
+          {"iterations", o.iterations},
+          {"tolerance", o.tolerance},
+          {"horizon", o.horizon},
+          {"horizon_iterations", o.horizon_iterations},
+          {"chunk_steps", o.chunk_steps},
+          {"overlap_tolerance", o.overlap_tolerance},
+          {"threads", o.threads}};
+}
+
+std::unique_ptr<Controller> MakeOptimalController(const ControllerOptions& options,
+                                                  const OptimalOptions& optimal) {
+  Validate(options);
+  Validate(optimal);
+  return std::make_unique<OptimalController>(options, optimal);
+}
+
+void RegisterOptimalController(const OptimalOptions& optimal) {
+  Validate(optimal);
+  RegisterController("optimal", [optimal](const ControllerOptions& options) {
+    return MakeOptimalController(options, optimal);
+  });
+}
 
 int ChunkOverlap(double xi, double tolerance) {
   if (!(tolerance > 0.0 && tolerance < 1.0))

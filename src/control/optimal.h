@@ -47,11 +47,14 @@
 #pragma once
 #include <cstdint>
 #include <functional>
+#include <memory>
+#include <nlohmann/json_fwd.hpp>
 #include <span>
 #include <vector>
 
 #include "color/kubelka_munk.h"
 #include "color/mixture.h"
+#include "control/controller.h"
 #include "print/nozzle.h"
 
 namespace fusedep {
@@ -115,6 +118,25 @@ Mixtures OptimizeCommands(const KubelkaMunk& km, const NozzleParams& nozzle,
 
 // The plain shift by the delay: u_t = inverse_{t+n}, and the last inverse for the last n steps.
 Mixtures PlainShift(const Mixtures& inverse, const NozzleParams& nozzle);
+
+// The controller ("optimal"): warm start from the delay controller (ControllerOptions::delay),
+// then OptimizeCommands. ControllerOptions::threads is used where optimal.threads is 0. The
+// progress note is the objective estimate, e.g. "J 1.234e+05".
+std::unique_ptr<Controller> MakeOptimalController(const ControllerOptions& options,
+                                                  const OptimalOptions& optimal = {});
+
+// Registers "optimal" with MakeController, with these options (for a command line that parses
+// them, once at start-up). Throws Error if the name is already registered.
+void RegisterOptimalController(const OptimalOptions& optimal = {});
+
+// JSON: {"solver": "gauss-newton" | "spg", "iterations": 200, "tolerance": 1e-5, "horizon": 0,
+// "horizon_iterations": 3, "chunk_steps": 4096, "overlap_tolerance": 1e-6, "threads": 0}; every
+// key optional with the default shown. Throws Error for unknown keys, wrong types or values out
+// of range (the checks of OptimizeCommands, except horizon vs the nozzle delay, which needs the
+// nozzle).
+OptimalOptions OptimalOptionsFromJson(const nlohmann::json& json);
+nlohmann::json ToJson(const OptimalOptions& options);
+void Validate(const OptimalOptions& options);
 
 // The chunk overlap for a mixing ratio: the smallest k >= 1 with (1 - xi)^k <= tolerance
 // (1 for xi = 1). Throws Error unless 0 < tolerance < 1.

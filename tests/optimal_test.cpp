@@ -1,0 +1,406 @@
+// Tests for the optimal controller: objective and gradient, solver guarantees, chunks, samples.
+#include "control/optimal.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "color/gamut.h"
+#include "color/materials.h"
+#include "eval/metrics.h"
+#include "print/path.h"
+#include "print/simulate.h"
+#include "support/temp_dir.h"
+#include "util/error.h"
+
+namespace fusedep {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A bundled sample (or any image) as a print job, with the storage the job borrows.
+struct Print {
+  GamutMapped mapped;
+  Path path = Path::Serpentine(1, 1);
+  Job job;
+};
+
+class OptimalTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    materials_ = new Materials(LoadMaterials(DefaultMaterialsPath()));
+    km_ = new KubelkaMunk(*materials_);
+    cache_ = new testing::TempDir;
+    GamutOptions options;
+    options.grid = 17;  // small for test speed; the default is 33
+    gamut_ = new GamutMap(GamutMap::LoadOrBuild(*materials_, options, cache_->path()));
+  }
+  static void TearDownTestSuite() {
+    delete gamut_;
+    delete cache_;
+    delete km_;
+    delete materials_;
+  }
+
+  static std::unique_ptr<Print> MakePrint(const Image& image, const NozzleParams& nozzle = {}) {
+    auto p = std::make_unique<Print>();
+    p->mapped = gamut_->Map(image);
+    p->path = Path::Serpentine(image.width, image.height);
+    p->job.path = &p->path;
+    p->job.km = km_;
+    p->job.nozzle = nozzle;
+    p->job.target_lab = p->path.ToPathOrder(p->mapped.lab, 3);
+    p->job.inverse.materials = km_->materials();
+    p->job.inverse.w = p->path.ToPathOrder(p->mapped.mixtures.w, km_->materials());
+    return p;
+  }
+
+  static std::unique_ptr<Print> Sample(const std::string& name, int width,
+                                       const NozzleParams& nozzle = {}) {
+    return MakePrint(
+        ResizeToWidth(LoadImage(fs::path(FUSEDEP_SOURCE_DIR) / "data/samples" / (name + ".png")),
+                      width),
+        nozzle);
+  }
+
+  static double Objective(const Print& p, const Mixtures& u) {
+    return TrajectoryObjective(*km_, p.job.nozzle, p.job.target_lab, u);
+  }
+
+  static Materials* materials_;
+  static KubelkaMunk* km_;
+  static testing::TempDir* cache_;
+  static GamutMap* gamut_;
+};
+Materials* OptimalTest::materials_ = nullptr;
+KubelkaMunk* OptimalTest::km_ = nullptr;
+testing::TempDir* OptimalTest::cache_ = nullptr;
+GamutMap* OptimalTest::gamut_ = nullptr;
+
+struct Scores {
+  double psnr, ssim, de76;
+};
+
+Scores Score(const Print& p, const Mixtures& u) {
+  const Canvas c = Simulate(p.path, u, *p.job.km, p.job.nozzle);
+  return {Psnr(c.srgb, p.mapped.srgb), Ssim(c.srgb, p.mapped.srgb, c.width, c.height),
+          MeanDeltaE76(c.srgb, p.mapped.srgb)};
+}
+
+// `rows` mixtures drawn from a Dirichlet(alpha) distribution (alpha >= 1 keeps them interior).
+Mixtures RandomMixtures(std::mt19937& rng, std::size_t rows, int n, double alpha) {
+  std::gamma_distribution<double> gamma(alpha, 1.0);
+  Mixtures m(rows, n);
+  for (std::size_t r = 0; r < rows; ++r) {
+    double sum = 0.0;
+    for (double& x : m.row(r)) sum += (x = gamma(rng) + 1e-3);
+    for (double& x : m.row(r)) x /= sum;
+  }
+  return m;
+}
+
+void ExpectOnSimplex(const Mixtures& u, double tolerance) {
+  for (std::size_t r = 0; r < u.rows(); ++r) {
+    double sum = 0.0;
+    for (double x : u.row(r)) {
+      ASSERT_GE(x, 0.0) << "row " << r;
+      sum += x;
+    }
+    ASSERT_NEAR(sum, 1.0, tolerance) << "row " << r;
+  }
+}
+
+// The objective against an independent evaluation: the library's nozzle and bulk Kubelka-Munk.
+TEST_F(OptimalTest, ObjectiveMatchesNozzleAndKubelkaMunk) {
+  std::mt19937 rng(3);
+  const int n = km_->materials();
+  for (const NozzleParams& nozzle : {NozzleParams{}, NozzleParams{0.3, 0, {}},
+                                     NozzleParams{1.0, 2, {0.1, 0.2, 0.3, 0.2, 0.2}}}) {
+    const std::size_t steps = 300;
+    const Mixtures u = RandomMixtures(rng, steps, n, 0.5);
+    const Mixtures other = RandomMixtures(rng, steps, n, 0.5);
+    std::vector<double> lab(steps * 3);
+    km_->Lab(std::span<const double>(other.w), std::span<double>(lab));
+    const std::vector<float> target(lab.begin(), lab.end());
+
+    const Mixtures m = NozzleForward(nozzle, u);
+    std::vector<double> deposited(steps * 3);
+    km_->Lab(std::span<const double>(m.w), std::span<double>(deposited));
+    double expected = 0.0;
+    for (std::size_t i = 0; i < deposited.size(); ++i) {
+      const double d = deposited[i] - static_cast<double>(target[i]);
+      expected += d * d;
+    }
+    EXPECT_NEAR(TrajectoryObjective(*km_, nozzle, target, u), expected, 1e-10 * expected);
+  }
+}
+
+TEST_F(OptimalTest, GradientMatchesCentralDifferences) {
+  std::mt19937 rng(11);
+  const int n = km_->materials();
+  for (const NozzleParams& nozzle : {NozzleParams{}, NozzleParams{0.3, 0, {}},
+                                     NozzleParams{0.85, 2, {0.0, 0.0, 0.5, 0.0, 0.5}}}) {
+    for (int trial = 0; trial < 3; ++trial) {
+      const std::size_t steps = 24;
+      const Mixtures u = RandomMixtures(rng, steps, n, 1.0);
+      std::vector<double> lab(steps * 3);
+      const Mixtures other = RandomMixtures(rng, steps, n, 0.3);
+      km_->Lab(std::span<const double>(other.w), std::span<double>(lab));
+      const std::vector<float> target(lab.begin(), lab.end());
+      Mixtures grad;
+      TrajectoryObjective(*km_, nozzle, target, u, &grad);
+      ASSERT_EQ(grad.w.size(), u.w.size());
+      double scale = 0.0;
+      std::vector<double> fd(u.w.size());
+      const double h = 1e-6;
+      for (std::size_t i = 0; i < u.w.size(); ++i) {
+        Mixtures up = u, down = u;
+        up.w[i] += h;
+        down.w[i] -= h;
+        fd[i] = (TrajectoryObjective(*km_, nozzle, target, up) -
+                 TrajectoryObjective(*km_, nozzle, target, down)) /
+                (2 * h);
+        scale = std::max(scale, std::abs(fd[i]));
+      }
+      ASSERT_GT(scale, 1.0);
+      for (std::size_t i = 0; i < u.w.size(); ++i) {
+        const std::size_t step = i / static_cast<std::size_t>(n);
+        if (step + static_cast<std::size_t>(nozzle.delay) >= steps) {
+          // Commands that reach no pixel: exactly zero, and so are the differences.
+          EXPECT_EQ(grad.w[i], 0.0);
+          EXPECT_EQ(fd[i], 0.0);
+          continue;
+        }
+        const double err = std::abs(grad.w[i] - fd[i]) / std::max(std::abs(fd[i]), 1e-3 * scale);
+        EXPECT_LT(err, 1e-4) << "entry " << i << ": analytic " << grad.w[i] << ", differences "
+                             << fd[i] << " (xi " << nozzle.xi << ", delay " << nozzle.delay << ")";
+      }
+    }
+  }
+}
+
+// Both solvers: the recorded objective never rises, and the result stays on the simplex.
+TEST_F(OptimalTest, ObjectiveNeverIncreasesAndResultStaysOnSimplex) {
+  const auto p = Sample("astronaut", 48);
+  const Mixtures warm = PlainShift(p->job.inverse, p->job.nozzle);
+  for (OptimalSolver solver : {OptimalSolver::kGaussNewton, OptimalSolver::kSpg}) {
+    OptimalOptions o;
+    o.solver = solver;
+    o.chunk_steps = 0;
+    o.iterations = 40;
+    o.tolerance = 0.0;
+    OptimalStats stats;
+    const Mixtures u = OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o, &stats);
+    ASSERT_GE(stats.history.size(), 2u);
+    EXPECT_NEAR(stats.history.front(), stats.initial_objective, 1e-9 * stats.initial_objective);
+    EXPECT_NEAR(stats.history.back(), stats.objective, 1e-9 * stats.objective);
+    for (std::size_t k = 1; k < stats.history.size(); ++k)
+      EXPECT_LE(stats.history[k], stats.history[k - 1]) << "iteration " << k;
+    EXPECT_LT(stats.objective, 0.9 * stats.initial_objective);
+    EXPECT_NEAR(Objective(*p, u), stats.objective, 1e-9 * stats.objective);
+    ExpectOnSimplex(u, 1e-12);
+  }
+}
+
+TEST_F(OptimalTest, GaussNewtonReachesLowerObjectiveThanSpgInFewerIterations) {
+  const auto p = Sample("coffee", 48);
+  const Mixtures warm = PlainShift(p->job.inverse, p->job.nozzle);
+  OptimalOptions o;
+  o.chunk_steps = 0;
+  o.tolerance = 0.0;
+  o.iterations = 10;
+  const double gn =
+      Objective(*p, OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o));
+  o.solver = OptimalSolver::kSpg;
+  o.iterations = 200;
+  const double spg =
+      Objective(*p, OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o));
+  EXPECT_LT(gn, spg);
+}
+
+TEST_F(OptimalTest, ChunkOverlapFollowsTheForgettingRate) {
+  for (double xi : {0.2, 0.6, 0.9}) {
+    for (double tol : {1e-3, 1e-6}) {
+      const int k = ChunkOverlap(xi, tol);
+      EXPECT_LE(std::pow(1.0 - xi, k), tol);
+      EXPECT_GT(std::pow(1.0 - xi, k - 1), tol);
+    }
+  }
+  EXPECT_EQ(ChunkOverlap(0.6, 1e-6), 16);  // 0.4^16 = 4.3e-7 <= 1e-6 < 0.4^15 = 1.07e-6
+  EXPECT_EQ(ChunkOverlap(1.0, 1e-6), 1);
+  EXPECT_THROW(ChunkOverlap(0.6, 0.0), Error);
+  EXPECT_THROW(ChunkOverlap(0.0, 1e-6), Error);
+}
+
+// Chunked and unsplit optimisation agree, and the chunked result does not depend on threads.
+TEST_F(OptimalTest, ChunkedMatchesUnsplitAndIgnoresThreadCount) {
+  const auto p = Sample("chelsea", 64);
+  const Mixtures warm = PlainShift(p->job.inverse, p->job.nozzle);
+  OptimalOptions o;
+  o.tolerance = 1e-8;
+  o.chunk_steps = 0;
+  OptimalStats whole, split1, split2;
+  OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o, &whole);
+  o.chunk_steps = 300;
+  o.threads = 1;
+  const Mixtures a = OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o, &split1);
+  o.threads = 2;
+  const Mixtures b = OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o, &split2);
+  EXPECT_EQ(whole.chunks, 1);
+  EXPECT_EQ(split1.chunks, (p->path.steps() - 5 + 299) / 300);
+  EXPECT_EQ(split1.overlap, 16);
+  EXPECT_LT(std::abs(split1.objective - whole.objective), 1e-3 * whole.objective)
+      << split1.objective << " vs " << whole.objective;
+  EXPECT_EQ(a.w, b.w);
+  EXPECT_EQ(split1.objective, split2.objective);
+}
+
+// On the bundled samples: optimal beats delay on every metric, and the full optimum is at least
+// as good as the receding horizon of 15 pixels, which in turn beats a horizon of 8.
+TEST_F(OptimalTest, BeatsDelayOnSamplesAndFullBeatsHorizon) {
+  for (const char* name : {"astronaut", "coffee", "chelsea"}) {
+    SCOPED_TRACE(name);
+    const auto p = Sample(name, 48);
+    const Mixtures delay = MakeDelayController({})->Plan(p->job);
+    OptimalOptions converged;  // the full optimum, solved to a tight tolerance
+    converged.tolerance = 1e-9;
+    const Mixtures full = MakeOptimalController({}, converged)->Plan(p->job);
+    OptimalOptions h15;
+    h15.horizon = 15;
+    const Mixtures rh15 = MakeOptimalController({}, h15)->Plan(p->job);
+    OptimalOptions h8 = h15;
+    h8.horizon = 8;
+    const Mixtures rh8 = MakeOptimalController({}, h8)->Plan(p->job);
+
+    const Scores sd = Score(*p, delay), so = Score(*p, full);
+    EXPECT_GT(so.psnr, sd.psnr);
+    EXPECT_GT(so.ssim, sd.ssim);
+    EXPECT_LT(so.de76, sd.de76);
+    const double jd = Objective(*p, delay), jf = Objective(*p, full);
+    const double j15 = Objective(*p, rh15), j8 = Objective(*p, rh8);
+    EXPECT_LT(jf, jd);
+    EXPECT_LE(jf, j15) << jf - j15;
+    EXPECT_LT(j15, j8);
+    EXPECT_LT(j15, jd);
+    ExpectOnSimplex(rh15, 1e-12);
+  }
+}
+
+TEST_F(OptimalTest, FlatColourConvergesAtOnceToTheInGamutMixture) {
+  Image image;
+  image.width = 32;
+  image.height = 24;
+  image.rgb.resize(image.Pixels() * 3);
+  for (std::size_t i = 0; i < image.Pixels(); ++i) {
+    image.rgb[i * 3] = 200;
+    image.rgb[i * 3 + 1] = 80;
+    image.rgb[i * 3 + 2] = 60;
+  }
+  auto p = MakePrint(image);
+  const std::vector<double> w(p->job.inverse.w.begin(), p->job.inverse.w.begin() + 5);
+  for (std::size_t r = 1; r < p->job.inverse.rows(); ++r)
+    ASSERT_EQ(std::vector<double>(p->job.inverse.row(r).begin(), p->job.inverse.row(r).end()), w);
+
+  // A nozzle primed with the colour: the shift is already optimal, and the solver stops at once.
+  p->job.nozzle.default_mixture = w;
+  OptimalOptions o;
+  o.chunk_steps = 0;
+  OptimalStats stats;
+  const Mixtures u = OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab,
+                                      PlainShift(p->job.inverse, p->job.nozzle), o, &stats);
+  EXPECT_LE(stats.iterations, 2);
+  EXPECT_LT(stats.objective, 1e-9 * static_cast<double>(p->path.steps()));
+  for (std::size_t r = 0; r < u.rows(); ++r)
+    for (int i = 0; i < 5; ++i) ASSERT_NEAR(u.row(r)[i], w[i], 1e-9);
+
+  // From the uniform default mixture: a transient, then exactly the in-gamut mixture.
+  p->job.nozzle.default_mixture.clear();
+  const Mixtures v = MakeOptimalController({})->Plan(p->job);
+  for (std::size_t r = 40; r < v.rows(); ++r)
+    for (int i = 0; i < 5; ++i) ASSERT_NEAR(v.row(r)[i], w[i], 1e-6) << "row " << r;
+}
+
+TEST_F(OptimalTest, RecedingHorizonRejectsHorizonWithinDelayAndLongHorizonIsFullOptimum) {
+  const auto p = Sample("coffee", 32);
+  const Mixtures warm = PlainShift(p->job.inverse, p->job.nozzle);
+  OptimalOptions o;
+  o.horizon = 5;  // = the delay: nothing left to optimise
+  EXPECT_THROW(OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o), Error);
+  o.horizon = 6;
+  ExpectOnSimplex(OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o), 1e-12);
+  // A window over the whole rest of the path, solved well, is the full optimum.
+  o.horizon = static_cast<int>(p->path.steps()) + 5;
+  o.horizon_iterations = 20;
+  o.chunk_steps = 0;
+  const double jr =
+      Objective(*p, OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o));
+  o.horizon = 0;
+  o.tolerance = 1e-9;
+  const double jf =
+      Objective(*p, OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o));
+  EXPECT_NEAR(jr, jf, 1e-4 * jf);
+}
+
+TEST_F(OptimalTest, ControllerReportsProgressAndRegisters) {
+  const auto p = Sample("chelsea", 32);
+  std::vector<double> fractions;
+  std::vector<std::string> notes;
+  OptimalOptions o;
+  o.chunk_steps = 128;
+  const Mixtures u =
+      MakeOptimalController({}, o)->Plan(p->job, [&](double f, const std::string& note) {
+        fractions.push_back(f);
+        notes.push_back(note);
+      });
+  ExpectOnSimplex(u, 1e-12);
+  ASSERT_GE(fractions.size(), 3u);
+  EXPECT_TRUE(std::is_sorted(fractions.begin(), fractions.end()));
+  EXPECT_DOUBLE_EQ(fractions.back(), 1.0);
+  EXPECT_NE(notes.front().find("J "), std::string::npos) << notes.front();
+  EXPECT_EQ(MakeOptimalController({})->name(), "optimal");
+
+  RegisterOptimalController(o);
+  EXPECT_EQ(MakeController("optimal")->name(), "optimal");
+  EXPECT_THROW(RegisterOptimalController(o), Error);  // once per process
+}
+
+TEST(OptimalOptions, JsonRoundTripAndErrors) {
+  const OptimalOptions defaults;
+  EXPECT_EQ(ToJson(OptimalOptionsFromJson(nlohmann::json::object())), ToJson(defaults));
+  const nlohmann::json j = {
+      {"solver", "spg"},         {"iterations", 7},  {"tolerance", 1e-3},         {"horizon", 15},
+      {"horizon_iterations", 2}, {"chunk_steps", 0}, {"overlap_tolerance", 1e-4}, {"threads", 1}};
+  const OptimalOptions o = OptimalOptionsFromJson(j);
+  EXPECT_EQ(o.solver, OptimalSolver::kSpg);
+  EXPECT_EQ(o.iterations, 7);
+  EXPECT_EQ(o.horizon, 15);
+  EXPECT_EQ(o.chunk_steps, 0);
+  EXPECT_EQ(ToJson(o), j);
+  EXPECT_THROW(OptimalOptionsFromJson({{"iteratons", 3}}), Error);
+  EXPECT_THROW(OptimalOptionsFromJson({{"solver", "newton"}}), Error);
+  EXPECT_THROW(OptimalOptionsFromJson({{"iterations", -1}}), Error);
+  EXPECT_THROW(OptimalOptionsFromJson({{"iterations", "many"}}), Error);
+  EXPECT_THROW(OptimalOptionsFromJson({{"overlap_tolerance", 1.0}}), Error);
+  EXPECT_THROW(OptimalOptionsFromJson(nlohmann::json::array()), Error);
+}
+
+TEST_F(OptimalTest, RejectsInconsistentInputs) {
+  const auto p = Sample("chelsea", 16);
+  const Mixtures warm = PlainShift(p->job.inverse, p->job.nozzle);
+  std::vector<float> short_target(p->job.target_lab.begin(), p->job.target_lab.end() - 3);
+  EXPECT_THROW(OptimizeCommands(*km_, p->job.nozzle, short_target, warm, {}), Error);
+  NozzleParams bad;
+  bad.xi = 0.0;
+  EXPECT_THROW(OptimizeCommands(*km_, bad, p->job.target_lab, warm, {}), Error);
+  EXPECT_THROW(TrajectoryObjective(*km_, p->job.nozzle, short_target, warm), Error);
+}
+
+}  // namespace
+}  // namespace fusedep
