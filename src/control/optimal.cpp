@@ -29,6 +29,7 @@ using Clock = std::chrono::steady_clock;
 
 // Pixels per structure-of-arrays block of the colour kernel (its arrays stay in L1).
 constexpr int kBlock = 64;
+constexpr int kShortBlock = 16;  // lanes for blocks of at most this many pixels
 // Armijo sufficient-decrease constant and the backtracking limit.
 constexpr double kArmijo = 1e-4;
 constexpr int kMaxBacktracks = 40;
@@ -99,24 +100,24 @@ inline void LabFAndSlope(double t, double& f, double& slope) {
 // CIELAB), and with kGradient its gradient with respect to m into gm (len x N). Reverse mode:
 // e = Lab - y, through CIELAB's f, the XYZ matrix, R(a) = 1 / (1 + a + sqrt(a^2 + 2a)) with
 // dR/da = -R / sqrt(a^2 + 2a), and a = K / S with da/dw_i = (K_i - a S_i) / S.
-template <int N, bool kGradient>
-double ColorBlock(const Model& mo, const double* __restrict m, const double* __restrict y,
+template <int N, bool kGradient, int L>
+double ColorLanes(const Model& mo, const double* __restrict m, const float* __restrict y,
                   double* __restrict gm, int len) {
-  alignas(64) double w[N][kBlock];
-  alignas(64) double g[N][kBlock];
-  alignas(64) double yt[3][kBlock];
+  alignas(64) double w[N][L];
+  alignas(64) double g[N][L];
+  alignas(64) double yt[3][L];
   for (int p = 0; p < len; ++p) {
     for (int i = 0; i < N; ++i) w[i][p] = m[p * N + i];
-    for (int c = 0; c < 3; ++c) yt[c][p] = y[p * 3 + c];
+    for (int c = 0; c < 3; ++c) yt[c][p] = static_cast<double>(y[p * 3 + c]);
   }
   // Padding lanes repeat the first pixel, so every block runs the same fixed-length loop.
-  for (int p = len; p < kBlock; ++p) {
+  for (int p = len; p < L; ++p) {
     for (int i = 0; i < N; ++i) w[i][p] = w[i][0];
     for (int c = 0; c < 3; ++c) yt[c][p] = yt[c][0];
   }
   double sum = 0.0;
 #pragma omp simd reduction(+ : sum)
-  for (int p = 0; p < kBlock; ++p) {
+  for (int p = 0; p < L; ++p) {
     double r[3], a[3], dr[3], inv_s[3];
 #pragma GCC unroll 8
     for (int c = 0; c < 3; ++c) {
@@ -170,28 +171,36 @@ double ColorBlock(const Model& mo, const double* __restrict m, const double* __r
   return sum;
 }
 
+// ColorLanes over a block of `len` <= kBlock pixels, on 16 lanes when that is enough (short
+// receding-horizon windows), else on kBlock.
+template <int N, bool kGradient>
+double ColorBlock(const Model& mo, const double* m, const float* y, double* gm, int len) {
+  return len <= kShortBlock ? ColorLanes<N, kGradient, kShortBlock>(mo, m, y, gm, len)
+                            : ColorLanes<N, kGradient, kBlock>(mo, m, y, gm, len);
+}
+
 // The residuals e = Lab(KM(m_p)) - y_p (res: len x 3) and the Jacobians d(Lab)/dm (jac:
 // len x 3 x N, row-major per pixel) of `len` <= kBlock pixels; returns the sum of |e|^2.
 // The same arithmetic as ColorBlock, in forward mode.
-template <int N>
-double JacobianBlock(const Model& mo, const double* __restrict m, const double* __restrict y,
+template <int N, int L>
+double JacobianLanes(const Model& mo, const double* __restrict m, const float* __restrict y,
                      double* __restrict res, double* __restrict jac, int len) {
-  alignas(64) double w[N][kBlock];
-  alignas(64) double yt[3][kBlock];
-  alignas(64) double et[3][kBlock];
-  alignas(64) double jt[3][N][kBlock];
+  alignas(64) double w[N][L];
+  alignas(64) double yt[3][L];
+  alignas(64) double et[3][L];
+  alignas(64) double jt[3][N][L];
   for (int p = 0; p < len; ++p) {
     for (int i = 0; i < N; ++i) w[i][p] = m[p * N + i];
-    for (int c = 0; c < 3; ++c) yt[c][p] = y[p * 3 + c];
+    for (int c = 0; c < 3; ++c) yt[c][p] = static_cast<double>(y[p * 3 + c]);
   }
   // Padding lanes repeat the first pixel, so every block runs the same fixed-length loop.
-  for (int p = len; p < kBlock; ++p) {
+  for (int p = len; p < L; ++p) {
     for (int i = 0; i < N; ++i) w[i][p] = w[i][0];
     for (int c = 0; c < 3; ++c) yt[c][p] = yt[c][0];
   }
   double sum = 0.0;
 #pragma omp simd reduction(+ : sum)
-  for (int p = 0; p < kBlock; ++p) {
+  for (int p = 0; p < L; ++p) {
     double r[3], a[3], dr[3];
 #pragma GCC unroll 8
     for (int c = 0; c < 3; ++c) {
@@ -253,6 +262,13 @@ double JacobianBlock(const Model& mo, const double* __restrict m, const double* 
   return sum;
 }
 
+template <int N>
+double JacobianBlock(const Model& mo, const double* m, const float* y, double* res, double* jac,
+                     int len) {
+  return len <= kShortBlock ? JacobianLanes<N, kShortBlock>(mo, m, y, res, jac, len)
+                            : JacobianLanes<N, kBlock>(mo, m, y, res, jac, len);
+}
+
 // Euclidean projection of x (N values) onto the simplex into out, branch-free: Michelot's
 // algorithm, which repeatedly drops the entries at or below the current threshold
 // tau = (sum of kept - 1) / count; N rounds always suffice.
@@ -277,26 +293,26 @@ inline void ProjectRow(const double* x, double* out) {
 // `chamber` (the mixture deposited just before the first of them), targets rows x 3.
 struct Window {
   std::int64_t rows = 0;
-  const double* target = nullptr;
+  const float* target = nullptr;
   const double* chamber = nullptr;
 };
 
-// J of the commands v over the window, with the deposited mixtures in m and, if gm is
-// non-null, dJ/dm in gm (all rows x N). Nozzle step and colour kernel fused per block.
+// J of the commands v over the window and, if gm is non-null, dJ/dM in gm (rows x N). The
+// nozzle step and the colour kernel are fused per block; the mixtures live only in the block.
 template <int N>
-double Evaluate(const Model& mo, const Window& win, const double* v, double* m, double* gm) {
+double Evaluate(const Model& mo, const Window& win, const double* v, double* gm) {
+  alignas(64) double m[kBlock * N];
+  double state[N];
+  for (int i = 0; i < N; ++i) state[i] = win.chamber[i];
   double sum = 0.0;
-  const double* prev = win.chamber;
   for (std::int64_t b = 0; b < win.rows; b += kBlock) {
     const int len = static_cast<int>(std::min<std::int64_t>(kBlock, win.rows - b));
-    for (std::int64_t j = b; j < b + len; ++j) {
-      double* out = m + j * N;
-      const double* in = v + j * N;
-      for (int i = 0; i < N; ++i) out[i] = mo.keep * prev[i] + mo.xi * in[i];
-      prev = out;
+    for (int p = 0; p < len; ++p) {
+      const double* in = v + (b + p) * N;
+      for (int i = 0; i < N; ++i) m[p * N + i] = state[i] = mo.keep * state[i] + mo.xi * in[i];
     }
-    sum += gm ? ColorBlock<N, true>(mo, m + b * N, win.target + b * 3, gm + b * N, len)
-              : ColorBlock<N, false>(mo, m + b * N, win.target + b * 3, nullptr, len);
+    sum += gm ? ColorBlock<N, true>(mo, m, win.target + b * 3, gm + b * N, len)
+              : ColorBlock<N, false>(mo, m, win.target + b * 3, nullptr, len);
   }
   return sum;
 }
@@ -343,14 +359,13 @@ class SpgSolver {
                     double tolerance, const Trace& trace = {}) {
     const std::size_t size = static_cast<std::size_t>(win.rows) * N;
     Reserve(size);
-    double* m = m_.data();
     double* gm = gm_.data();
     double* g = g_.data();
     double* d = d_.data();
     double* vt = vt_.data();
     double* gt = gt_.data();
     SolveResult res;
-    double j = Evaluate<N>(mo, win, v, m, gm);
+    double j = Evaluate<N>(mo, win, v, gm);
     trace.Record(j);
     res.objective = j;
     if (max_iterations <= 0 || j <= kNegligiblePerPixel * static_cast<double>(win.rows)) return res;
@@ -383,7 +398,7 @@ class SpgSolver {
       bool accepted = false;
       for (int bt = 0; bt < kMaxBacktracks; ++bt) {
         for (std::size_t i = 0; i < size; ++i) vt[i] = v[i] + lambda * d[i];
-        jt = Evaluate<N>(mo, win, vt, m, gm);
+        jt = Evaluate<N>(mo, win, vt, gm);
         if (jt <= j + kArmijo * lambda * gd) {
           accepted = true;
           break;
@@ -424,11 +439,11 @@ class SpgSolver {
 
  private:
   void Reserve(std::size_t size) {
-    if (m_.size() >= size) return;
-    for (auto* a : {&m_, &gm_, &g_, &d_, &vt_, &gt_}) a->resize(size);
+    if (gm_.size() >= size) return;
+    for (auto* a : {&gm_, &g_, &d_, &vt_, &gt_}) a->resize(size);
   }
 
-  std::vector<double> m_, gm_, g_, d_, vt_, gt_;
+  std::vector<double> gm_, g_, d_, vt_, gt_;
   double alpha_ = 0.0;
 };
 
@@ -538,7 +553,7 @@ class GaussNewtonSolver {
 
   // The model's state at one iterate.
   struct Point {
-    std::vector<double> res, jac, gm, m;
+    std::vector<double> res, jac, gm;
   };
 
   void Reserve(std::size_t rows) {
@@ -547,7 +562,6 @@ class GaussNewtonSolver {
       p->res.resize(rows * 3);
       p->jac.resize(rows * 3 * N);
       p->gm.resize(rows * N);
-      p->m.resize(rows * N);
     }
     for (auto* a : {&g_, &dv_, &vt_, &u0_, &h_}) a->resize(rows * N);
     f_.resize(rows * N * N);
@@ -555,18 +569,19 @@ class GaussNewtonSolver {
     basic_.resize(rows);
   }
 
-  // J at v, with residuals, Jacobians, dJ/dM and the mixtures stored in p.
+  // J at v, with the residuals, Jacobians and dJ/dM stored in p.
   double EvaluateJacobian(const Model& mo, const Window& win, const double* v, Point& p) {
+    alignas(64) double m[kBlock * N];
+    double state[N];
+    for (int i = 0; i < N; ++i) state[i] = win.chamber[i];
     double sum = 0.0;
-    const double* prev = win.chamber;
-    double* m = p.m.data();
     for (std::int64_t b = 0; b < win.rows; b += kBlock) {
       const int len = static_cast<int>(std::min<std::int64_t>(kBlock, win.rows - b));
-      for (std::int64_t r = b; r < b + len; ++r) {
-        for (int i = 0; i < N; ++i) m[r * N + i] = mo.keep * prev[i] + mo.xi * v[r * N + i];
-        prev = m + r * N;
+      for (int q = 0; q < len; ++q) {
+        const double* in = v + (b + q) * N;
+        for (int i = 0; i < N; ++i) m[q * N + i] = state[i] = mo.keep * state[i] + mo.xi * in[i];
       }
-      sum += JacobianBlock<N>(mo, m + b * N, win.target + b * 3, p.res.data() + b * 3,
+      sum += JacobianBlock<N>(mo, m, win.target + b * 3, p.res.data() + b * 3,
                               p.jac.data() + b * 3 * N, len);
     }
     // dJ/dM_j = 2 J_j^T e_j.
@@ -794,13 +809,13 @@ static_assert(kMaxMaterials == 8, "DispatchMaterials covers 2..8 materials");
 
 // The path-level problem in its zero-delay form.
 struct PathProblem {
-  int n = 0;                     // materials
-  int delay = 0;                 // nozzle delay
-  std::int64_t steps = 0;        // T
-  std::int64_t rows = 0;         // commands that reach a pixel: max(0, T - delay)
-  std::vector<double> target;    // rows x 3: target_{j + delay}
-  std::vector<double> chamber0;  // m_default
-  double fixed_objective = 0;    // J of the first min(T, delay) pixels (default mixture)
+  int n = 0;                      // materials
+  int delay = 0;                  // nozzle delay
+  std::int64_t steps = 0;         // T
+  std::int64_t rows = 0;          // commands that reach a pixel: max(0, T - delay)
+  const float* target = nullptr;  // rows x 3: target_{j + delay} (borrowed)
+  std::vector<double> chamber0;   // m_default
+  double fixed_objective = 0;     // J of the first min(T, delay) pixels (default mixture)
 };
 
 template <int N>
@@ -812,17 +827,13 @@ PathProblem MakePathProblem(const Model& mo, const NozzleParams& nozzle,
   pp.steps = static_cast<std::int64_t>(target_lab.size() / 3);
   pp.rows = std::max<std::int64_t>(0, pp.steps - nozzle.delay);
   pp.chamber0 = ResolvedDefaultMixture(nozzle, N);
-  pp.target.resize(static_cast<std::size_t>(pp.rows) * 3);
   const std::size_t shift = static_cast<std::size_t>(std::min<std::int64_t>(pp.steps, pp.delay));
-  for (std::size_t i = 0; i < pp.target.size(); ++i)
-    pp.target[i] = static_cast<double>(target_lab[shift * 3 + i]);
+  pp.target = target_lab.data() + shift * 3;
   // The first `delay` pixels deposit m_default whatever the commands.
-  double fixed[N], y[3];
+  double fixed[N];
   for (int i = 0; i < N; ++i) fixed[i] = pp.chamber0[static_cast<std::size_t>(i)];
-  for (std::size_t t = 0; t < shift; ++t) {
-    for (int c = 0; c < 3; ++c) y[c] = static_cast<double>(target_lab[t * 3 + c]);
-    pp.fixed_objective += ColorBlock<N, false>(mo, fixed, y, nullptr, 1);
-  }
+  for (std::size_t t = 0; t < shift; ++t)
+    pp.fixed_objective += ColorBlock<N, false>(mo, fixed, target_lab.data() + t * 3, nullptr, 1);
   return pp;
 }
 
@@ -842,7 +853,7 @@ double StreamObjective(const Model& mo, const PathProblem& pp, const double* v, 
       for (int i = 0; i < N; ++i) out[i] = mo.keep * state[i] + mo.xi * in[i];
       for (int i = 0; i < N; ++i) state[i] = out[i];
     }
-    sum += ColorBlock<N, false>(mo, m, pp.target.data() + b * 3, nullptr, len);
+    sum += ColorBlock<N, false>(mo, m, pp.target + b * 3, nullptr, len);
   }
   return sum;
 }
@@ -894,7 +905,7 @@ void RecedingChunk(const Model& mo, const PathProblem& pp, const double* warm, i
     const std::int64_t len = std::min<std::int64_t>(window, pp.rows - j);
     for (std::int64_t r = have; r < len; ++r)
       for (int i = 0; i < N; ++i) v[r * N + i] = warm[(j + r) * N + i];
-    const Window win{len, pp.target.data() + j * 3, state};
+    const Window win{len, pp.target + j * 3, state};
     solver.StartWindow();
     solver.Solve(mo, win, v.data(), iterations, 0.0);
     if (j >= begin) std::copy(v.begin(), v.begin() + N, out + j * N);
@@ -971,7 +982,7 @@ Mixtures Optimize(const KubelkaMunk& km, const NozzleParams& nozzle,
         } else {
           const std::int64_t wend = std::min(rows, end + lead);
           v.assign(warm + wstart * N, warm + wend * N);
-          const Window win{wend - wstart, pp.target.data() + wstart * 3, state};
+          const Window win{wend - wstart, pp.target + wstart * 3, state};
           Trace tr;
           if (trace) tr = Trace{&stats->history, &stats->seconds, start_time, pp.fixed_objective};
           solver.Reset();
@@ -1178,15 +1189,16 @@ double TrajectoryObjective(const KubelkaMunk& km, const NozzleParams& nozzle,
     constexpr int N = decltype(k)::value;
     const Model mo = MakeModel(km, nozzle);
     const PathProblem pp = MakePathProblem<N>(mo, nozzle, target_lab);
-    const std::size_t size = static_cast<std::size_t>(pp.rows) * N;
-    std::vector<double> m(size), gm(size);
-    Window win{pp.rows, pp.target.data(), pp.chamber0.data()};
-    const double j = pp.fixed_objective +
-                     Evaluate<N>(mo, win, u.w.data(), m.data(), gradient ? gm.data() : nullptr);
-    if (gradient) {
-      *gradient = Mixtures(u.rows(), N);
-      Adjoint<N>(mo, pp.rows, gm.data(), gradient->w.data());
+    if (!gradient) {
+      double state[N];
+      std::copy(pp.chamber0.begin(), pp.chamber0.end(), state);
+      return pp.fixed_objective + StreamObjective<N>(mo, pp, u.w.data(), 0, pp.rows, state);
     }
+    *gradient = Mixtures(u.rows(), N);  // zero: the last n commands reach no pixel
+    const Window win{pp.rows, pp.target, pp.chamber0.data()};
+    double* g = gradient->w.data();
+    const double j = pp.fixed_objective + Evaluate<N>(mo, win, u.w.data(), g);
+    Adjoint<N>(mo, pp.rows, g, g);  // in place: each row is read before it is written
     return j;
   });
 }
