@@ -135,6 +135,7 @@ void VisitKeys(C& c, V& v) {
   v("hidden", c.network.hidden);
   v("activation", c.network.activation);
   v("init_log_std", c.init_log_std);
+  v("mean_command", c.mean_command);
   v("actor_head_gain", c.actor_head_gain);
   v("critic_head_gain", c.critic_head_gain);
   v("seed", c.seed);
@@ -170,7 +171,14 @@ void Require(bool ok, const char* key, const char* what) {
 }  // namespace
 
 const char* ToString(ActionMode mode) {
-  return mode == ActionMode::kResidual ? "residual" : "softmax";
+  switch (mode) {
+    case ActionMode::kResidual:
+      return "residual";
+    case ActionMode::kResidualLog:
+      return "residual_log";
+    default:
+      return "softmax";
+  }
 }
 
 const char* ToString(Activation activation) {
@@ -187,7 +195,8 @@ const char* ToString(Activation activation) {
 ActionMode ParseActionMode(const std::string& name) {
   if (name == "softmax") return ActionMode::kSoftmax;
   if (name == "residual") return ActionMode::kResidual;
-  throw Error(fmt::format("unknown action mode \"{}\" (softmax or residual)", name));
+  if (name == "residual_log") return ActionMode::kResidualLog;
+  throw Error(fmt::format("unknown action mode \"{}\" (softmax, residual or residual_log)", name));
 }
 
 Activation ParseActivation(const std::string& name) {

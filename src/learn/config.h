@@ -15,10 +15,17 @@ namespace fusedep::learn {
 
 // How an action becomes a feed-rate command u_t on the simplex.
 enum class ActionMode {
-  kSoftmax,   // u = softmax(a): the paper's set-up, the policy must learn colour inversion
-  kResidual,  // u = simplex projection of (inverse mixture of pixel t + n) + a: the shift rule
-              // plus a learned correction
+  kSoftmax,      // u = softmax(a): the paper's set-up, the policy must learn colour inversion
+  kResidual,     // u = simplex projection of (inverse mixture of pixel t + n) + a: the shift rule
+                 // plus a learned correction, additive in mixture space
+  kResidualLog,  // u = softmax(log(inverse mixture of pixel t + n + eps) + a): the shift rule
+                 // with a learned multiplicative correction (eps = kResidualLogEps)
 };
+
+// The floor under the inverse mixture in the log-space residual: a = 0 gives the inverse with
+// every entry raised by at most this (relative 5e-6 for 5 materials), and a material absent from
+// it stays absent unless the correction asks for about +11.5.
+inline constexpr double kResidualLogEps = 1e-5;
 
 enum class Activation { kRelu, kSiren, kPaper };
 
@@ -75,6 +82,7 @@ struct TrainConfig {
   ObservationSpec observation;  // materials and delay are filled in from the printer
   NetworkSpec network;
   double init_log_std = -0.5;     // initial log standard deviation of the action noise
+  bool mean_command = true;       // evaluate with the stochastic policy's mean command
   double actor_head_gain = 0.01;  // orthogonal-init gain of the actor's output layer (0: zero)
   double critic_head_gain = 1.0;
 

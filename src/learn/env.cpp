@@ -9,6 +9,7 @@
 
 #include "color/delta_e.h"
 #include "color/gamut.h"
+#include "learn/rng.h"
 #include "util/error.h"
 
 namespace fusedep::learn {
@@ -63,23 +64,28 @@ void BatchEnv::Start(int slot, const Sequence& sequence, std::int64_t begin, std
 
 void BatchEnv::Command(int slot, const float* a, double* u) const {
   const int n = n_;
-  if (spec_.action == ActionMode::kSoftmax) {
-    double mx = a[0];
-    for (int i = 1; i < n; ++i) mx = std::max(mx, static_cast<double>(a[i]));
-    double sum = 0;
-    for (int i = 0; i < n; ++i) {
-      u[i] = std::exp(static_cast<double>(a[i]) - mx);
-      sum += u[i];
-    }
-    for (int i = 0; i < n; ++i) u[i] /= sum;
-  } else {
-    // The shift rule's command (the inverse of the pixel u_t first reaches) plus the correction.
-    const Sequence& q = seq_[slot];
-    const std::int64_t p = std::min(t_[slot] + delay_, q.length - 1);
-    const double* base = q.inverse + p * n;
+  // Logits: the action itself, or (log-space residual) the log of the shift rule's command
+  // plus the action.
+  double z[kMaxMaterials];
+  const Sequence& q = seq_[slot];
+  // The shift rule's command: the inverse of the pixel u_t first reaches.
+  const double* base = q.inverse + std::min(t_[slot] + delay_, q.length - 1) * n;
+  if (spec_.action == ActionMode::kResidual) {
     for (int i = 0; i < n; ++i) u[i] = base[i] + static_cast<double>(a[i]);
     ProjectToSimplex(u, n);
+    return;
   }
+  for (int i = 0; i < n; ++i)
+    z[i] = static_cast<double>(a[i]) +
+           (spec_.action == ActionMode::kResidualLog ? std::log(base[i] + kResidualLogEps) : 0.0);
+  double mx = z[0];
+  for (int i = 1; i < n; ++i) mx = std::max(mx, z[i]);
+  double sum = 0;
+  for (int i = 0; i < n; ++i) {
+    u[i] = std::exp(z[i] - mx);
+    sum += u[i];
+  }
+  for (int i = 0; i < n; ++i) u[i] /= sum;
 }
 
 const double* BatchEnv::Mix(int slot, const double* u) {
@@ -103,12 +109,45 @@ void BatchEnv::Advance(int slot, const double* u) {
   if (!done(slot)) Observe(slot);
 }
 
+void BatchEnv::SetMeanCommand(std::span<const float> sigma) {
+  if (sigma.empty()) {
+    sigma_.clear();
+    return;
+  }
+  if (static_cast<int>(sigma.size()) != n_)
+    throw Error(fmt::format("{} standard deviations for {} materials", sigma.size(), n_));
+  sigma_.assign(sigma.begin(), sigma.end());
+  Rng rng(0x6d65616e636d64ull);  // a fixed table: the same commands on every run
+  noise_.resize(static_cast<std::size_t>(kMeanCommandSamples) * n_);
+  for (int k = 0; k < kMeanCommandSamples; k += 2)
+    for (int i = 0; i < n_; ++i) {
+      const auto z = static_cast<float>(rng.Normal());
+      noise_[k * n_ + i] = z;
+      noise_[(k + 1) * n_ + i] = -z;
+    }
+}
+
 void BatchEnv::Step(const float* actions, double* commands, double* deposited, float* rewards) {
   const int n = n_;
   double u[kMaxMaterials];
   for (int e = 0; e < slots_; ++e) {
     if (done(e)) continue;
-    Command(e, actions + static_cast<std::size_t>(e) * n, u);
+    const float* a = actions + static_cast<std::size_t>(e) * n;
+    if (sigma_.empty()) {
+      Command(e, a, u);
+    } else {
+      float sample[kMaxMaterials];
+      double uk[kMaxMaterials];
+      std::fill(u, u + n, 0.0);
+      for (int k = 0; k < kMeanCommandSamples; ++k) {
+        for (int i = 0; i < n; ++i) sample[i] = a[i] + sigma_[i] * noise_[k * n + i];
+        Command(e, sample, uk);
+        for (int i = 0; i < n; ++i) u[i] += uk[i];
+      }
+      double sum = 0;
+      for (int i = 0; i < n; ++i) sum += u[i];
+      for (int i = 0; i < n; ++i) u[i] /= sum;
+    }
     const double* chamber = Mix(e, u);
     const std::int64_t t = t_[e];
     if (rewards) {

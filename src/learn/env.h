@@ -72,6 +72,14 @@ class BatchEnv {
             static_cast<std::size_t>(state_size_)};
   }
 
+  // Deterministic evaluation of a stochastic policy: with `sigma` (materials values, the
+  // policy's standard deviations) set, Step treats each action as the policy's mean m and issues
+  // the mean command of the policy, (1/K) sum_k Command(m + sigma * e_k), over a fixed table of
+  // K = kMeanCommandSamples antithetic standard-normal vectors e_k. Because the command map is
+  // nonlinear (projection, softmax), Command(m) is not the command the trained stochastic
+  // policy issues on average, and training optimises the latter. Empty sigma: Command(m).
+  void SetMeanCommand(std::span<const float> sigma);
+
   // Steps one slot (not done) with a command u (materials values) instead of an action.
   void Advance(int slot, const double* u);
 
@@ -102,7 +110,12 @@ class BatchEnv {
   std::vector<double> state_;  // slots x (N + n N)
   std::vector<float> window_buf_;
   std::vector<float> extra_buf_;
+  std::vector<float> sigma_;  // mean-command mode when non-empty
+  std::vector<float> noise_;  // kMeanCommandSamples x materials
 };
+
+// Samples of the fixed table behind SetMeanCommand (pairs e, -e).
+inline constexpr int kMeanCommandSamples = 32;
 
 // Lab values are divided by this in observations.
 inline constexpr float kLabScale = 100.0f;

@@ -57,6 +57,7 @@ json InfoToJson(const PolicyInfo& info, const std::vector<TensorData>& tensors) 
   j["channels"] = info.network.channels;
   j["hidden"] = info.network.hidden;
   j["activation"] = ToString(info.network.activation);
+  j["mean_command"] = info.mean_command;
   json list = json::array();
   for (const auto& t : tensors) list.push_back({{"name", t.name}, {"shape", t.shape}});
   j["tensors"] = list;
@@ -89,7 +90,7 @@ std::string StringField(const json& j, const char* key) {
 
 PolicyInfo InfoFromJson(const json& j) {
   if (!j.is_object() || StringField(j, "format") != "fusedep-policy")
-    throw Error("metadata is not a fusedep policy's");
+    throw Error("metadata \"format\" is not fusedep-policy");
   PolicyInfo info;
   ObservationSpec& o = info.observation;
   o.materials = IntField(j, "materials", 1, kMaxMaterials);
@@ -100,6 +101,7 @@ PolicyInfo InfoFromJson(const json& j) {
   o.observe_inverse = BoolField(j, "observe_inverse");
   o.action = ParseActionMode(StringField(j, "action"));
   info.network.activation = ParseActivation(StringField(j, "activation"));
+  info.mean_command = BoolField(j, "mean_command");
   info.network.hidden = IntField(j, "hidden", 1, 8192);
   if (!j.contains("channels") || !j["channels"].is_array() || j["channels"].size() != 3)
     throw Error("metadata field \"channels\" must list three filter counts");
@@ -146,6 +148,17 @@ const std::vector<TensorData>& Policy::tensors() const { return impl_->tensors; 
 void Policy::Act(const float* window, const float* extra, int batch, float* mean,
                  int threads) const {
   impl_->kernel.Forward(window, extra, batch, mean, threads);
+}
+
+std::vector<float> Policy::Sigma() const {
+  if (!impl_->info.mean_command) return {};
+  for (const auto& t : impl_->tensors)
+    if (t.name == "log_std") {
+      std::vector<float> s(t.values.size());
+      for (std::size_t i = 0; i < s.size(); ++i) s[i] = std::exp(t.values[i]);
+      return s;
+    }
+  return {};
 }
 
 void Policy::CheckCompatible(int materials, const NozzleParams& nozzle) const {
@@ -291,6 +304,8 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
   auto begin_of = [&](int k) { return std::min(steps, static_cast<std::int64_t>(k) * seg); };
 
   BatchEnv env(impl_->info.observation, km, nozzle, k_count);
+  const std::vector<float> sigma = Sigma();
+  env.SetMeanCommand(sigma);
   std::vector<float> mean(static_cast<std::size_t>(k_count) * n);
   std::vector<double> commands(static_cast<std::size_t>(k_count) * n);
   auto all_done = [&] {
@@ -335,6 +350,7 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
   // guess; once both states agree bit for bit the rest of the first run is exact.
   BatchEnv one(impl_->info.observation, km, nozzle, 1);
   BatchEnv shadow(impl_->info.observation, km, nozzle, 1);
+  one.SetMeanCommand(sigma);
   std::vector<double> truth(end_state.begin(), end_state.begin() + state_size);
   std::vector<float> action(n);
   std::vector<double> u(n);

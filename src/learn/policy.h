@@ -14,7 +14,9 @@
 // shapes against the declared network, finite values) and throws Error saying what is wrong.
 //
 // Rollout. The policy runs causally along the path: at step t it observes the next `window`
-// targets and the nozzle state, and its deterministic action (the mean) gives the command u_t.
+// targets and the nozzle state, and its deterministic command u_t is the mean command of the
+// stochastic policy (BatchEnv::SetMeanCommand; or, with mean_command off, the command of the
+// mean action).
 // For speed the path is cut into segments stepped together as one batch: each segment starts
 // from a guess of the nozzle state (the policy run over `warmup` steps before it from the reset
 // state); then, in path order, a segment whose guess differs from the true state (the previous
@@ -32,6 +34,7 @@
 #include "color/kubelka_munk.h"
 #include "color/mixture.h"
 #include "learn/config.h"
+#include "learn/kernel.h"
 #include "print/nozzle.h"
 
 namespace fusedep::learn {
@@ -40,6 +43,9 @@ struct PolicyInfo {
   ObservationSpec observation;  // materials, window, offset, flags, action mode, delay
   NetworkSpec network;
   double xi = 0.6;  // the nozzle the policy was trained for
+  // Deterministic commands are the stochastic policy's mean command (BatchEnv::SetMeanCommand)
+  // rather than the command of the mean action.
+  bool mean_command = true;
   std::vector<std::string> material_names;
   std::string config_json;   // the training configuration, as written by TrainConfigToJson
   std::string summary_json;  // training summary (iterations, env steps, validation), may be {}
@@ -60,7 +66,7 @@ struct PolicyRunStats {
 
 class Policy {
  public:
-  Policy(PolicyInfo info, std::vector<struct TensorData> actor);
+  Policy(PolicyInfo info, std::vector<TensorData> actor);
   Policy(Policy&&) noexcept;
   Policy& operator=(Policy&&) noexcept;
   ~Policy();
@@ -80,13 +86,16 @@ class Policy {
   // Deterministic action means for a batch of observations (BatchEnv layout).
   void Act(const float* window, const float* extra, int batch, float* mean, int threads = 1) const;
 
+  // The standard deviations used for the mean command (empty when mean_command is off).
+  std::vector<float> Sigma() const;
+
   // Writes the file atomically (temporary file, then rename).
   void Save(const std::filesystem::path& file) const;
   // The file's bytes.
   std::string Serialize() const;
 
   // The actor's parameters (names and shapes as NetShapes gives them).
-  const std::vector<struct TensorData>& tensors() const;
+  const std::vector<TensorData>& tensors() const;
 
  private:
   struct Impl;

@@ -108,12 +108,14 @@ Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
 }
 
 // The deterministic policy (kernel means) on the crops, all stepped together.
-Score ScorePolicy(const ActorKernel& kernel, const ObservationSpec& spec, const KubelkaMunk& km,
-                  const NozzleParams& nozzle, const std::vector<Crop>& crops, int threads) {
+Score ScorePolicy(const ActorKernel& kernel, const std::vector<float>& sigma,
+                  const ObservationSpec& spec, const KubelkaMunk& km, const NozzleParams& nozzle,
+                  const std::vector<Crop>& crops, int threads) {
   const int n = km.materials();
   const int e_count = static_cast<int>(crops.size());
   if (e_count == 0) return {};
   BatchEnv env(spec, km, nozzle, e_count);
+  env.SetMeanCommand(sigma);
   std::vector<std::vector<double>> deposited(crops.size());
   for (int e = 0; e < e_count; ++e) {
     const auto steps = static_cast<std::int64_t>(crops[e].lab.size() / 3);
@@ -430,6 +432,7 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
     info.observation = spec;
     info.network = config.network;
     info.xi = config.xi;
+    info.mean_command = config.mean_command;
     info.material_names = materials.Names();
     info.config_json = config_json;
     json summary = {
@@ -453,7 +456,8 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
   Score last_val;
   auto validate = [&] {
     const ActorKernel kernel(spec, config.network, model->ExportActor());
-    last_val = ScorePolicy(kernel, spec, km, nozzle, val_crops, config.threads);
+    last_val = ScorePolicy(kernel, make_policy(Score{}).Sigma(), spec, km, nozzle, val_crops,
+                           config.threads);
     return last_val;
   };
   double best_de76 = std::numeric_limits<double>::infinity();
