@@ -90,6 +90,44 @@ void AddControllerOptions(CLI::App* cmd, ControllerOptions& o) {
                   "delay controller: weight of its closed-loop correction in [0, 1] (0: the "
                   "plain shift by the delay)")
       ->capture_default_str();
+  OptimalOptions& opt = CliOptimalOptions();
+  cmd->add_option("--horizon", opt.horizon,
+                  "optimal controller: receding horizon in pixels (15 sees what the learned "
+                  "policy sees; 0: the whole path, the full optimum)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--iterations", opt.iterations,
+                  "optimal controller: solver iterations at most (per chunk of the path)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--tolerance", opt.tolerance,
+                  "optimal controller: stop when an iteration improves the objective by less "
+                  "than this fraction")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option_function<std::string>(
+      "--solver",
+      [&opt](const std::string& s) {
+        if (s == "gauss-newton") {
+          opt.solver = OptimalSolver::kGaussNewton;
+        } else if (s == "spg") {
+          opt.solver = OptimalSolver::kSpg;
+        } else {
+          throw CLI::ValidationError("--solver", "must be gauss-newton or spg, not " + s);
+        }
+      },
+      "optimal controller: gauss-newton (default) or spg (docs/optimal.md)");
+}
+
+OptimalOptions& CliOptimalOptions() {
+  static OptimalOptions options;
+  return options;
+}
+
+void RegisterCliControllers() {
+  RegisterController("optimal", [](const ControllerOptions& o) {
+    return MakeOptimalController(o, CliOptimalOptions());
+  });
 }
 
 Image LoadTargetImage(const std::string& path, int width) {

@@ -6,8 +6,11 @@
 #include "color/gamut.h"
 #include "color/materials.h"
 #include "control/controller.h"
+#include "control/optimal.h"
+#include "eval/report.h"
 #include "image/image.h"
 #include "print/nozzle.h"
+#include "print/path.h"
 
 namespace fusedep::cli {
 
@@ -40,8 +43,14 @@ Image LoadTargetImage(const std::string& path, int width);
 // The default printer description, data/printers/mixing-5.json.
 std::filesystem::path DefaultPrinterPath();
 
-// Adds the options of the controllers (--policy, and those of optimal) to a subcommand.
+// Adds the options of the controllers (--policy, --delay-feedback, and those of optimal:
+// --horizon, --iterations, --tolerance, --solver) to a subcommand.
 void AddControllerOptions(CLI::App* cmd, ControllerOptions& options);
+
+// The optimal controller's options as parsed from the command line; "optimal" is registered
+// (RegisterCliControllers) with a factory that reads them when the controller is made.
+OptimalOptions& CliOptimalOptions();
+void RegisterCliControllers();
 
 // `fusedep print`: its arguments, and what it computed.
 struct PrintArgs {
@@ -66,10 +75,34 @@ struct PrintResult {
 // everything has been computed). Metrics compare target.png with print.png.
 PrintResult PrintImage(const PrintArgs& a);
 
+// The print pipeline in two stages, which `print` and `eval` share so that both compute the same
+// numbers: PrepareTarget once per image, PrintTarget once per controller.
+struct PreparedTarget {
+  explicit PreparedTarget(Path p) : path(std::move(p)) {}
+  Path path;                      // the serpentine over the image
+  Image target;                   // target.png: the gamut-mapped image, 8-bit sRGB
+  std::vector<float> target_lab;  // path order: CIELAB of the gamut-mapped colours
+  Mixtures inverse;               // path order: their inverse mixtures
+};
+// Gamut-maps an image (already at its print size) and puts it in path order.
+PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut);
+
+struct PrintedTarget {
+  Mixtures commands;  // the controller's feed rates, path order
+  Image print;        // print.png: the simulated deposit, 8-bit sRGB
+  Scores scores;      // print vs target (ScoreImages)
+  double plan_seconds = 0;
+};
+// Plans the target with a controller, simulates the print and scores it against the target.
+PrintedTarget PrintTarget(const PreparedTarget& target, Controller& controller,
+                          const KubelkaMunk& km, const NozzleParams& nozzle,
+                          const ControllerProgressFn& progress = {});
+
 // Registration of each subcommand (one file each).
 void RegisterGamutCommand(CLI::App& app);
 void RegisterSimulateCommand(CLI::App& app);
 void RegisterPrintCommand(CLI::App& app);
+void RegisterEvalCommand(CLI::App& app);
 #ifdef FUSEDEP_HAS_LEARN
 void RegisterTrainCommand(CLI::App& app);
 void RegisterLearnedController();  // adds "learned" to the controller registry

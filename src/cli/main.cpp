@@ -17,6 +17,8 @@ int main(int argc, char** argv) {
   fusedep::cli::RegisterGamutCommand(app);
   fusedep::cli::RegisterSimulateCommand(app);
   fusedep::cli::RegisterPrintCommand(app);
+  fusedep::cli::RegisterEvalCommand(app);
+  fusedep::cli::RegisterCliControllers();
 #ifdef FUSEDEP_HAS_LEARN
   fusedep::cli::RegisterTrainCommand(app);
   fusedep::cli::RegisterLearnedController();

@@ -43,6 +43,35 @@ nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : 
 
 }  // namespace
 
+PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut) {
+  const GamutMapped mapped = gamut.Map(source);
+  PreparedTarget t(Path::Serpentine(source.width, source.height));
+  const int n = gamut.km().materials();
+  t.target = QuantizeSrgb(mapped.srgb, source.width, source.height);
+  t.target_lab = t.path.ToPathOrder(mapped.lab, 3);
+  t.inverse = Mixtures(static_cast<std::size_t>(t.path.steps()), n);
+  t.inverse.w = t.path.ToPathOrder(mapped.mixtures.w, n);
+  return t;
+}
+
+PrintedTarget PrintTarget(const PreparedTarget& t, Controller& controller, const KubelkaMunk& km,
+                          const NozzleParams& nozzle, const ControllerProgressFn& progress) {
+  Job job;
+  job.path = &t.path;
+  job.km = &km;
+  job.nozzle = nozzle;
+  job.target_lab = t.target_lab;
+  job.inverse = t.inverse;
+  PrintedTarget p;
+  const auto plan_start = Clock::now();
+  p.commands = controller.Plan(job, progress);
+  p.plan_seconds = Seconds(plan_start);
+  const Canvas canvas = Simulate(t.path, p.commands, km, nozzle);
+  p.print = QuantizeSrgb(canvas.srgb, canvas.width, canvas.height);
+  p.scores = ScoreImages(t.target, p.print);
+  return p;
+}
+
 PrintResult PrintImage(const PrintArgs& a) {
   const auto start = Clock::now();
   PrintResult r;
@@ -65,8 +94,16 @@ PrintResult PrintImage(const PrintArgs& a) {
           (*printer.bed_size)[0], (*printer.bed_size)[1]));
   }
 
+  nlohmann::json stages;  // wall seconds of each stage, for metrics.json
+  auto stage = [&stages, t = Clock::now()](const char* name) mutable {
+    stages[name] = Seconds(t);
+    t = Clock::now();
+  };
+  stage("load");
   const GamutMap gamut = LoadGamut(materials, a.common);
+  stage("gamut_table");
   const GamutMapped mapped = gamut.Map(source);
+  stage("gamut_map");
   const Path path = Path::Serpentine(source.width, source.height);
   const KubelkaMunk& km = gamut.km();
 
@@ -78,11 +115,14 @@ PrintResult PrintImage(const PrintArgs& a) {
   job.inverse = Mixtures(static_cast<std::size_t>(path.steps()), km.materials());
   job.inverse.w = path.ToPathOrder(mapped.mixtures.w, km.materials());
 
+  stage("job");
   const auto plan_start = Clock::now();
   const Mixtures commands = controller->Plan(job, a.progress);
   r.plan_seconds = Seconds(plan_start);
+  stage("plan");
 
   const Canvas canvas = Simulate(path, commands, km, a.nozzle);
+  stage("simulate");
   r.target = QuantizeSrgb(mapped.srgb, source.width, source.height);
   r.print = QuantizeSrgb(canvas.srgb, canvas.width, canvas.height);
   const std::vector<float> target_f = ToFloat(r.target), print_f = ToFloat(r.print);
@@ -95,10 +135,12 @@ PrintResult PrintImage(const PrintArgs& a) {
   r.de2000 = MeanDeltaE2000(target_f, print_f);
   r.width = source.width;
   r.height = source.height;
+  stage("metrics");
 
   // Everything is computed before anything is written: a failure leaves no partial output.
   const std::string csv = FeedRatesCsv(path, commands, materials.Names());
   const std::string gcode = WriteGcode(printer, path, commands, materials.Names(), flavor);
+  stage("csv_gcode");
   r.seconds = Seconds(start);
   nlohmann::json m;
   m["image"] = a.image;
@@ -111,6 +153,7 @@ PrintResult PrintImage(const PrintArgs& a) {
   m["de2000"] = r.de2000;
   m["seconds"] = r.seconds;
   m["plan_seconds"] = r.plan_seconds;
+  m["stage_seconds"] = stages;
   m["nozzle"] = {{"xi", a.nozzle.xi},
                  {"delay", a.nozzle.delay},
                  {"default_mixture", ResolvedDefaultMixture(a.nozzle, materials.size())}};
