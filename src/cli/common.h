@@ -1,6 +1,7 @@
 // Options and steps the fusedep subcommands share: materials, gamut table, threads, images.
 #pragma once
 #include <CLI/CLI.hpp>
+#include <memory>
 #include <string>
 
 #include "color/gamut.h"
@@ -78,24 +79,24 @@ PrintResult PrintImage(const PrintArgs& a);
 // The print pipeline in two stages, which `print` and `eval` share so that both compute the same
 // numbers: PrepareTarget once per image, PrintTarget once per controller.
 struct PreparedTarget {
-  explicit PreparedTarget(Path p) : path(std::move(p)) {}
-  Path path;                      // the serpentine over the image
-  Image target;                   // target.png: the gamut-mapped image, 8-bit sRGB
-  std::vector<float> target_lab;  // path order: CIELAB of the gamut-mapped colours
-  Mixtures inverse;               // path order: their inverse mixtures
+  std::unique_ptr<Path> path;  // the serpentine over the image (on the heap: job points to it)
+  Image target;                // target.png: the gamut-mapped image, 8-bit sRGB
+  // The controllers' job: the path, the gamut map's Kubelka-Munk model (the map must outlive
+  // it), the nozzle, and in path order the gamut-mapped colours and their inverse mixtures.
+  Job job;
 };
 // Gamut-maps an image (already at its print size) and puts it in path order.
-PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut);
+PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut,
+                             const NozzleParams& nozzle);
 
 struct PrintedTarget {
   Mixtures commands;  // the controller's feed rates, path order
   Image print;        // print.png: the simulated deposit, 8-bit sRGB
   Scores scores;      // print vs target (ScoreImages)
-  double plan_seconds = 0;
+  double plan_seconds = 0, simulate_seconds = 0, score_seconds = 0;
 };
 // Plans the target with a controller, simulates the print and scores it against the target.
 PrintedTarget PrintTarget(const PreparedTarget& target, Controller& controller,
-                          const KubelkaMunk& km, const NozzleParams& nozzle,
                           const ControllerProgressFn& progress = {});
 
 // Registration of each subcommand (one file each).

@@ -221,7 +221,7 @@ int RunEval(const EvalArgs& a) {
     result.file = image.file.string();
     result.width = image.source.width;
     result.height = image.source.height;
-    const PreparedTarget target = PrepareTarget(image.source, gamut);
+    const PreparedTarget target = PrepareTarget(image.source, gamut, a.nozzle);
     image.source = Image{};
     const std::vector<float> target_f = UnitFloat(target.target);
     std::vector<Panel> panels = {{"target", target.target}};
@@ -231,8 +231,8 @@ int RunEval(const EvalArgs& a) {
       bar.Update(done, note);
       try {
         const auto start = Clock::now();
-        const PrintedTarget p = PrintTarget(
-            target, *c.controller, gamut.km(), a.nozzle, [&](double fraction, const std::string&) {
+        const PrintedTarget p =
+            PrintTarget(target, *c.controller, [&](double fraction, const std::string&) {
               bar.Update(done + std::clamp(fraction, 0.0, 1.0), note);
             });
         ControllerRun run;

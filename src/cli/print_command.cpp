@@ -11,7 +11,6 @@
 #include "cli/common.h"
 #include "cli/progress.h"
 #include "control/controller.h"
-#include "eval/metrics.h"
 #include "fusedep/version.h"
 #include "print/feedrates.h"
 #include "print/gcode.h"
@@ -31,44 +30,41 @@ double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
 }
 
-std::vector<float> ToFloat(const Image& img) {
-  std::vector<float> out(img.rgb.size());
-  for (std::size_t i = 0; i < out.size(); ++i) out[i] = img.rgb[i] / 255.0f;
-  return out;
-}
-
 // A finite number, or null in JSON (PSNR of identical images is +infinity; SSIM of an image
 // smaller than its window is undefined).
 nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
 }  // namespace
 
-PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut) {
+PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut,
+                             const NozzleParams& nozzle) {
   const GamutMapped mapped = gamut.Map(source);
-  PreparedTarget t(Path::Serpentine(source.width, source.height));
-  const int n = gamut.km().materials();
+  PreparedTarget t;
+  t.path = std::make_unique<Path>(Path::Serpentine(source.width, source.height));
+  const KubelkaMunk& km = gamut.km();
   t.target = QuantizeSrgb(mapped.srgb, source.width, source.height);
-  t.target_lab = t.path.ToPathOrder(mapped.lab, 3);
-  t.inverse = Mixtures(static_cast<std::size_t>(t.path.steps()), n);
-  t.inverse.w = t.path.ToPathOrder(mapped.mixtures.w, n);
+  t.job.path = t.path.get();
+  t.job.km = &km;
+  t.job.nozzle = nozzle;
+  t.job.target_lab = t.path->ToPathOrder(mapped.lab, 3);
+  t.job.inverse = Mixtures(static_cast<std::size_t>(t.path->steps()), km.materials());
+  t.job.inverse.w = t.path->ToPathOrder(mapped.mixtures.w, km.materials());
   return t;
 }
 
-PrintedTarget PrintTarget(const PreparedTarget& t, Controller& controller, const KubelkaMunk& km,
-                          const NozzleParams& nozzle, const ControllerProgressFn& progress) {
-  Job job;
-  job.path = &t.path;
-  job.km = &km;
-  job.nozzle = nozzle;
-  job.target_lab = t.target_lab;
-  job.inverse = t.inverse;
+PrintedTarget PrintTarget(const PreparedTarget& t, Controller& controller,
+                          const ControllerProgressFn& progress) {
   PrintedTarget p;
-  const auto plan_start = Clock::now();
-  p.commands = controller.Plan(job, progress);
-  p.plan_seconds = Seconds(plan_start);
-  const Canvas canvas = Simulate(t.path, p.commands, km, nozzle);
+  auto since = Clock::now();
+  p.commands = controller.Plan(t.job, progress);
+  p.plan_seconds = Seconds(since);
+  since = Clock::now();
+  const Canvas canvas = Simulate(*t.path, p.commands, *t.job.km, t.job.nozzle);
   p.print = QuantizeSrgb(canvas.srgb, canvas.width, canvas.height);
+  p.simulate_seconds = Seconds(since);
+  since = Clock::now();
   p.scores = ScoreImages(t.target, p.print);
+  p.score_seconds = Seconds(since);
   return p;
 }
 
@@ -95,47 +91,33 @@ PrintResult PrintImage(const PrintArgs& a) {
   }
 
   nlohmann::json stages;  // wall seconds of each stage, for metrics.json
-  auto stage = [&stages, t = Clock::now()](const char* name) mutable {
-    stages[name] = Seconds(t);
-    t = Clock::now();
+  auto since = Clock::now();
+  auto stage = [&stages, &since](const char* name) {
+    stages[name] = Seconds(since);
+    since = Clock::now();
   };
   stage("load");
   const GamutMap gamut = LoadGamut(materials, a.common);
   stage("gamut_table");
-  const GamutMapped mapped = gamut.Map(source);
+  // The same two stages as `fusedep eval`, so both report the same numbers.
+  const PreparedTarget target = PrepareTarget(source, gamut, a.nozzle);
   stage("gamut_map");
-  const Path path = Path::Serpentine(source.width, source.height);
-  const KubelkaMunk& km = gamut.km();
-
-  Job job;
-  job.path = &path;
-  job.km = &km;
-  job.nozzle = a.nozzle;
-  job.target_lab = path.ToPathOrder(mapped.lab, 3);
-  job.inverse = Mixtures(static_cast<std::size_t>(path.steps()), km.materials());
-  job.inverse.w = path.ToPathOrder(mapped.mixtures.w, km.materials());
-
-  stage("job");
-  const auto plan_start = Clock::now();
-  const Mixtures commands = controller->Plan(job, a.progress);
-  r.plan_seconds = Seconds(plan_start);
-  stage("plan");
-
-  const Canvas canvas = Simulate(path, commands, km, a.nozzle);
-  stage("simulate");
-  r.target = QuantizeSrgb(mapped.srgb, source.width, source.height);
-  r.print = QuantizeSrgb(canvas.srgb, canvas.width, canvas.height);
-  const std::vector<float> target_f = ToFloat(r.target), print_f = ToFloat(r.print);
-  r.psnr = Psnr(target_f, print_f);
-  // SSIM needs at least one whole 11x11 window; smaller prints report it as null.
-  r.ssim = source.width >= 11 && source.height >= 11
-               ? Ssim(target_f, print_f, source.width, source.height)
-               : std::numeric_limits<double>::quiet_NaN();
-  r.de76 = MeanDeltaE76(target_f, print_f);
-  r.de2000 = MeanDeltaE2000(target_f, print_f);
+  const PrintedTarget p = PrintTarget(target, *controller, a.progress);
+  stages["plan"] = p.plan_seconds;
+  stages["simulate"] = p.simulate_seconds;
+  stages["metrics"] = p.score_seconds;
+  since = Clock::now();
+  const Path& path = *target.path;
+  const Mixtures& commands = p.commands;
+  r.plan_seconds = p.plan_seconds;
+  r.target = target.target;
+  r.print = p.print;
+  r.psnr = p.scores.psnr;
+  r.ssim = p.scores.ssim;  // NaN (null in JSON) for prints under 11 px
+  r.de76 = p.scores.de76;
+  r.de2000 = p.scores.de2000;
   r.width = source.width;
   r.height = source.height;
-  stage("metrics");
 
   // Everything is computed before anything is written: a failure leaves no partial output.
   const std::string csv = FeedRatesCsv(path, commands, materials.Names());
