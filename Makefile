@@ -3,7 +3,16 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 SAMPLE ?= data/samples/astronaut.png
 
-.PHONY: all deps build run test bench clean
+# make eval: the paper's Table I, figures and out/eval/index.html on data/eval/ (built by
+# scripts/fetch-eval-images.sh). Exit status 3 from fusedep eval (a controller not available in
+# this build, or a file skipped; each is reported) does not fail the target.
+EVAL_WIDTH ?= 256
+EVAL_CONTROLLERS ?= naive,delay,optimal,learned
+EVAL_IMAGES ?= data/eval
+EVAL_OUT ?= out/eval
+EVAL_RUN ?=
+
+.PHONY: all deps build run test bench clean eval
 
 all: build
 
@@ -24,6 +33,14 @@ test: build
 
 bench: build
 	@for b in $(BUILD)/bench_*; do echo "== $$b"; $$b; done
+
+eval: build
+	@bash scripts/fetch-eval-images.sh $(EVAL_IMAGES)
+	@status=0; $(BUILD)/fusedep eval --images $(EVAL_IMAGES) --controllers $(EVAL_CONTROLLERS) \
+	  --width $(EVAL_WIDTH) -o $(EVAL_OUT) $(if $(EVAL_RUN),--run $(EVAL_RUN)) || status=$$?; \
+	if [ $$status -eq 3 ]; then echo "make eval: some of it was left out (reported above)"; \
+	elif [ $$status -ne 0 ]; then exit $$status; fi
+	@echo "Open $(EVAL_OUT)/index.html: the table, per-image strips with zoomed insets, error maps."
 
 clean:
 	rm -rf $(BUILD)

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cctype>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -285,6 +286,7 @@ int RunEval(const EvalArgs& a) {
     figures += !image.strip_figure.empty() + !image.error_figure.empty();
   fmt::print("{}: wrote results.json, table.md, index.html and {} figure{} in figures/\n",
              out.string(), figures, figures == 1 ? "" : "s");
+  std::fflush(stdout);  // the note comes after the table, also when both go to one file
   if (skipped > 0)
     fmt::print(stderr, "eval: {} thing{} left out (see above); exit status {}\n", skipped,
                skipped == 1 ? "" : "s", kExitSkipped);
