@@ -371,6 +371,59 @@ TEST_F(OptimalTest, ControllerReportsProgressAndRegisters) {
   EXPECT_THROW(RegisterOptimalController(o), Error);  // once per process
 }
 
+// Other material counts run other kernel instantiations: gradient and solve on CMY and CMYK.
+TEST_F(OptimalTest, OtherMaterialCountsGradientAndSolve) {
+  std::mt19937 rng(5);
+  for (const std::vector<std::string>& names :
+       {std::vector<std::string>{"cyan", "magenta", "yellow"},
+        std::vector<std::string>{"cyan", "magenta", "yellow", "black"}}) {
+    const KubelkaMunk km(SubsetMaterials(*materials_, names));
+    const int n = km.materials();
+    const NozzleParams nozzle;
+    const std::size_t steps = 40;
+    const Mixtures u = RandomMixtures(rng, steps, n, 1.0);
+    const Mixtures other = RandomMixtures(rng, steps, n, 0.3);
+    std::vector<double> lab(steps * 3);
+    km.Lab(std::span<const double>(other.w), std::span<double>(lab));
+    const std::vector<float> target(lab.begin(), lab.end());
+    Mixtures grad;
+    const double j0 = TrajectoryObjective(km, nozzle, target, u, &grad);
+    const double h = 1e-6;
+    for (std::size_t i = 0; i < (steps - 5) * n; i += 7) {
+      Mixtures up = u, down = u;
+      up.w[i] += h;
+      down.w[i] -= h;
+      const double fd = (TrajectoryObjective(km, nozzle, target, up) -
+                         TrajectoryObjective(km, nozzle, target, down)) /
+                        (2 * h);
+      EXPECT_NEAR(grad.w[i], fd, 1e-4 * std::max(std::abs(fd), 1.0)) << n << " materials";
+    }
+    OptimalOptions o;
+    o.chunk_steps = 16;  // several chunks even on this short path
+    OptimalStats stats;
+    const Mixtures v = OptimizeCommands(km, nozzle, target, u, o, &stats);
+    EXPECT_NEAR(stats.initial_objective, j0, 1e-9 * j0);
+    EXPECT_LT(stats.objective, 0.5 * j0);
+    ExpectOnSimplex(v, 1e-12);
+  }
+}
+
+// With an instantaneous nozzle (xi 1, no delay) pixels decouple, and every in-gamut target can
+// be deposited exactly: the optimum has J = 0, whatever the start.
+TEST_F(OptimalTest, InstantaneousNozzleDepositsTargetsExactly) {
+  auto p = Sample("astronaut", 24, NozzleParams{1.0, 0, {}});
+  Mixtures start(p->job.inverse.rows(), 5);
+  std::fill(start.w.begin(), start.w.end(), 0.2);
+  OptimalOptions o;
+  o.tolerance = 0.0;
+  o.iterations = 60;
+  OptimalStats stats;
+  const Mixtures u = OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, start, o, &stats);
+  EXPECT_GT(stats.initial_objective, 1e5);
+  EXPECT_LT(stats.objective, 1e-6 * static_cast<double>(p->path.steps()));
+  ExpectOnSimplex(u, 1e-12);
+}
+
 TEST(OptimalOptions, JsonRoundTripAndErrors) {
   const OptimalOptions defaults;
   EXPECT_EQ(ToJson(OptimalOptionsFromJson(nlohmann::json::object())), ToJson(defaults));
