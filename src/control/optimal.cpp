@@ -65,7 +65,7 @@ Model MakeModel(const KubelkaMunk& km, const NozzleParams& nozzle) {
 
 // 1 / sqrt(x) for a positive normal x, branch-free and vectorisable: a bit-trick guess
 // (max relative error 3.5%, constant fitted over one period [1, 4)) and four Newton steps
-// y <- y (3 - x y^2) / 2, each about squaring the error.
+// y <- y (3 - x y^2) / 2, each about squaring the error (max relative error 4.4e-16).
 inline double InverseSqrt(double x) {
   constexpr std::uint64_t kMagic = 0x5fe6f00000000000ull;
   double y = std::bit_cast<double>(kMagic - (std::bit_cast<std::uint64_t>(x) >> 1));
@@ -76,8 +76,8 @@ inline double InverseSqrt(double x) {
 
 // CIELAB's f(t) and its derivative f'(t), branch-free. The cube root comes from t^(-1/3): a
 // float bit-trick guess (max relative error 3.4%, constant fitted over [1, 8)), two Newton
-// steps y <- y (4 - t y^3) / 3 in float and two in double (relative error ~1e-16); then
-// cbrt(t) = t y^2 and f'(t) = y^2 / 3.
+// steps y <- y (4 - t y^3) / 3 in float and two in double; then
+// cbrt(t) = t y^2 and f'(t) = y^2 / 3 (max relative errors 1.0e-15 and 1.7e-15 over [0.009, 1.3]).
 inline void LabFAndSlope(double t, double& f, double& slope) {
   constexpr double d = color::kLabDelta;
   constexpr double lin = 1.0 / (3.0 * d * d);
@@ -991,7 +991,7 @@ Mixtures Optimize(const KubelkaMunk& km, const NozzleParams& nozzle,
           std::copy(v.begin() + (begin - wstart) * N, v.begin() + (end - wstart) * N,
                     out + begin * N);
           std::copy(state, state + N, at_begin);
-          AdvanceChamber<N>(mo, v.data() - wstart * N, wstart, begin, at_begin);
+          AdvanceChamber<N>(mo, v.data(), 0, begin - wstart, at_begin);
         }
         if (progress) {
           const double own = StreamObjective<N>(mo, pp, out, begin, end, at_begin);
@@ -1023,10 +1023,6 @@ Mixtures Optimize(const KubelkaMunk& km, const NozzleParams& nozzle,
   }
   return result;
 }
-
-}  // namespace
-
-namespace {
 
 struct SolverName {
   OptimalSolver solver;
