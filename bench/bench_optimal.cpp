@@ -10,8 +10,10 @@
 // Counters: J0 (warm start) and J (result) are the objective, sum of DeltaE76^2 over the path;
 // psnr is of the simulated print against the gamut-mapped target; iterations is the most any
 // chunk took; px_it/s is path steps x iterations per second; peak_rss_MiB is the process's
-// peak resident set size (VmHWM, reset before each benchmark; ru_maxrss where that is not
-// possible); x_target is the 10 s target over the measured time (above 1 meets it).
+// peak resident set size during the benchmark (VmHWM, reset before it; ru_maxrss where that is
+// not possible) and maxrss_MiB the process's ru_maxrss so far (all benchmarks run before, and
+// the fixtures, included); x_target is the 10 s target over the measured time (above 1
+// meets it).
 #include <benchmark/benchmark.h>
 #include <omp.h>
 #include <sys/resource.h>
@@ -157,6 +159,9 @@ void ReportSolve(benchmark::State& state, const Print& p, const Mixtures& u,
   state.counters["px_it/s"] =
       static_cast<double>(p.path.steps()) * std::max(1, stats.iterations) / seconds;
   state.counters["peak_rss_MiB"] = PeakRssBytes() / kMiB;
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  state.counters["maxrss_MiB"] = static_cast<double>(usage.ru_maxrss) / 1024.0;  // kB on Linux
   state.counters["x_target"] = 10.0 / seconds;
   state.SetLabel(ImageName(static_cast<int>(state.range(0))));
 }
