@@ -7,8 +7,10 @@
 #include <cctype>
 #include <chrono>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <memory>
+#include <new>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -244,7 +246,9 @@ int RunEval(const EvalArgs& a) {
         result.runs.push_back(run);
         panels.push_back({c.name, p.print});
         errors.push_back({c.name, DeltaE76Map(target_f, UnitFloat(p.print))});
-      } catch (const Error& e) {
+      } catch (const std::bad_alloc&) {
+        throw;
+      } catch (const std::exception& e) {  // Error, or one from a controller's library
         fmt::print(stderr, "\neval: {} failed on {}: {}\n", c.name, image.file.string(), e.what());
         result.failures.push_back({c.name, e.what()});
         ++skipped;

@@ -98,7 +98,7 @@ th, td { padding: 0.3em 0.8em; border-bottom: 1px solid #e4e4e4; text-align: rig
 th:first-child, td:first-child { text-align: left; }
 thead th { border-bottom: 2px solid #999; }
 td.best { font-weight: 600; }
-figure { margin: 1.5em 0; } figure img { max-width: 100%; image-rendering: pixelated;
+figure { margin: 1.5em 0; } figure img { max-width: 100%;
          border: 1px solid #ddd; background: #fff; }
 figcaption { color: #555; font-size: 0.92em; }
 .note { color: #a33; } code { background: #f0f0f0; padding: 0 0.2em; }
