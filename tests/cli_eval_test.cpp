@@ -242,7 +242,8 @@ TEST_F(CliEvalTest, PageLoadsEveryImageInHeadlessChromium) {
   page.insert(body, check);
   std::ofstream(out / "check.html") << page;
   const fs::path profile = dir_ / "chromium-profile";
-  const std::string cmd = std::string(kChromium) +
+  // Bounded by `timeout`: a browser that hangs fails the test instead of stalling the suite.
+  const std::string cmd = "timeout 120 " + std::string(kChromium) +
                           " --headless --no-sandbox --disable-gpu --disable-background-networking"
                           " --disable-component-update --disable-sync --no-first-run"
                           " --user-data-dir=" +
