@@ -8,9 +8,9 @@
 //
 // minimised over all u on the simplex. Squared DeltaE76 rather than a robust variant: it is
 // smooth everywhere (DeltaE itself has a kink at zero error, where most in-gamut pixels end up),
-// so the gradient is exact and the line search sees a smooth function; and PSNR, the headline
-// metric, is itself a squared error. The gradient is exact: the analytic Kubelka-Munk/CIELAB
-// derivative per pixel (reverse mode), then the nozzle's adjoint over the path.
+// it is a least-squares objective, which the Gauss-Newton step below needs, and PSNR, the
+// headline metric, is itself a squared error. The gradient is exact: the analytic
+// Kubelka-Munk/CIELAB derivative per pixel (reverse mode), then the nozzle's adjoint over the path.
 //
 // Delay. Command u_s first reaches pixel s + n, so the first n pixels deposit the default
 // mixture whatever the commands, and the last n commands reach no pixel (they are returned as
