@@ -31,7 +31,7 @@ struct Prepared {
   Job job;
 };
 
-Prepared Prepare(const GamutMap& gamut, const KubelkaMunk& km, const Image& image) {
+Prepared Prepare(const GamutMap& gamut, const Image& image) {
   Prepared p;
   p.mapped = gamut.Map(image);
   p.path = Path::Serpentine(image.width, image.height);
@@ -87,7 +87,7 @@ int main(int argc, char** argv) {
       if (speed_only) break;
       Image img = LoadImage(file);
       if (width > 0) img = ResizeToWidth(img, width);
-      Prepared p = Prepare(gamut, km, img);
+      Prepared p = Prepare(gamut, img);
       FillJob(p, km);
       p.job.nozzle = nozzle;
       for (std::size_t c = 0; c < names.size(); ++c) {
@@ -122,7 +122,7 @@ int main(int argc, char** argv) {
                  mean[c].ssim, mean[c].de76, mean[c].seconds);
     if (speed_width > 0 && !images.empty()) {
       Image img = ResizeToWidth(LoadImage(images[0]), speed_width);
-      Prepared p = Prepare(gamut, km, img);
+      Prepared p = Prepare(gamut, img);
       FillJob(p, km);
       for (std::int64_t segment : {std::int64_t{2048}, std::int64_t{0}})
         for (int threads : {1, 2}) {
