@@ -79,7 +79,11 @@ int main(int argc, char** argv) {
       std::string name;
       double psnr = 0, ssim = 0, de76 = 0, seconds = 0;
     };
-    std::vector<std::string> names = {"naive", "delay", "optimal-h15", "optimal", "learned"};
+    std::vector<std::string> names = {
+        "naive", "shift", "delay", "optimal-h15", "optimal", "learned", "learned (mean action)"};
+    learn::PolicyInfo plain_info = policy.info();
+    plain_info.mean_command = false;
+    const learn::Policy plain(plain_info, policy.tensors());
     std::vector<Entry> mean(names.size());
     fmt::print("| image | controller | PSNR (dB) | SSIM | mean DeltaE76 | seconds |\n");
     fmt::print("| --- | --- | --- | --- | --- | --- |\n");
@@ -95,6 +99,10 @@ int main(int argc, char** argv) {
         Mixtures u;
         if (names[c] == "learned") {
           u = policy.Commands(p.job.target_lab, p.job.inverse, km, nozzle);
+        } else if (names[c] == "learned (mean action)") {
+          u = plain.Commands(p.job.target_lab, p.job.inverse, km, nozzle);
+        } else if (names[c] == "shift") {
+          u = PlainShift(p.job.inverse, nozzle);
         } else if (names[c] == "optimal-h15") {
           OptimalOptions o;
           o.horizon = 15;
