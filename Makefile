@@ -24,7 +24,7 @@ build: deps
 	@cmake --build $(BUILD) -j $(JOBS)
 
 run: build
-	$(BUILD)/fusedep print $(SAMPLE) -o out/astronaut --controller delay
+	$(BUILD)/fusedep print $(SAMPLE) -o out/astronaut
 	@echo "Look at out/astronaut/: target.png (gamut-mapped target), print.png (simulated print),"
 	@echo "metrics.json (PSNR, SSIM, DeltaE), feedrates.csv and print.gcode (for the printer)."
 

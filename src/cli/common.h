@@ -53,11 +53,19 @@ void AddControllerOptions(CLI::App* cmd, ControllerOptions& options);
 OptimalOptions& CliOptimalOptions();
 void RegisterCliControllers();
 
+// The controller `fusedep print` uses when none is named: the shipped learned policy
+// (models/default-policy.pt), or `delay` in a build without LibTorch (-DFUSEDEP_LEARN=OFF).
+#ifdef FUSEDEP_HAS_LEARN
+inline constexpr const char* kDefaultController = "learned";
+#else
+inline constexpr const char* kDefaultController = "delay";
+#endif
+
 // `fusedep print`: its arguments, and what it computed.
 struct PrintArgs {
   std::string image;
   std::string output = "out";
-  std::string controller = "delay";
+  std::string controller = kDefaultController;
   int width = 0;
   std::string printer;       // empty: DefaultPrinterPath()
   std::string gcode_flavor;  // empty: the printer file's

@@ -54,6 +54,7 @@ void RunTrain(const TrainArgs& a) {
   if (a.threads > 0) config.threads = a.threads;
   ApplyThreads(config.threads);
   std::unique_ptr<ProgressBar> bar;
+  std::string stage;
   learn::TrainOptions options;
   options.stop_after = a.stop_after;
   auto progress = [&](const learn::TrainProgress& p) {
@@ -61,21 +62,32 @@ void RunTrain(const TrainArgs& a) {
       if (!p.note.empty()) fmt::print(stderr, "{}\n", p.note);
       return;
     }
-    if (!bar) bar = std::make_unique<ProgressBar>("train", double(p.iterations), "it");
+    if (p.stage != stage) {  // imitation rounds, then PPO iterations: one bar each
+      if (bar) bar->Finish();
+      stage = p.stage;
+      bar = std::make_unique<ProgressBar>(stage == "imitate" ? "imitate" : "train",
+                                          double(p.iterations), stage == "imitate" ? "round" : "it");
+    }
     std::string note =
-        fmt::format("{:.0f} steps/s  reward {:.3f}", p.steps_per_second, p.mean_reward);
+        stage == "imitate"
+            ? fmt::format("{:.0f} labels/s  rollout DeltaE76 {:.2f}", p.steps_per_second,
+                          -p.mean_reward)
+            : fmt::format("{:.0f} steps/s  reward {:.3f}", p.steps_per_second, p.mean_reward);
     if (p.val_de76 >= 0) note += fmt::format("  val DeltaE76 {:.2f}", p.val_de76);
     bar->Update(double(p.iteration), note);
   };
   const learn::TrainResult r = learn::Train(config, a.output, a.resume, progress, options);
   if (bar) bar->Finish();
   if (!r.finished) {
-    fmt::print("{}: stopped after iteration {} ({} env steps, {:.0f} s); continue with --resume\n",
-               a.output, r.iterations, r.env_steps, r.seconds);
+    fmt::print(
+        "{}: stopped after {} imitation rounds and {} PPO iterations ({} env steps, {:.0f} s); "
+        "continue with --resume\n",
+        a.output, r.imitation_rounds, r.iterations, r.env_steps, r.seconds);
     return;
   }
-  fmt::print("{}: trained {} iterations, {} env steps in {:.0f} s -> {}\n", a.output, r.iterations,
-             r.env_steps, r.seconds, r.policy.string());
+  fmt::print("{}: trained {} imitation rounds and {} PPO iterations ({} env steps) in {:.0f} s -> {}\n",
+             a.output, r.imitation_rounds, r.iterations, r.env_steps, r.seconds,
+             r.policy.string());
   fmt::print(
       "  validation: policy PSNR {:.2f} dB / DeltaE76 {:.2f}; naive {:.2f} / {:.2f}; "
       "shift rule {:.2f} / {:.2f}\n",
@@ -93,7 +105,8 @@ void RegisterLearnedController() {
 void RegisterTrainCommand(CLI::App& app) {
   auto args = std::make_shared<TrainArgs>();
   CLI::App* cmd = app.add_subcommand(
-      "train", "Train a deposition policy with PPO in the simulated printer (the paper's method)");
+      "train", "Train a deposition policy with PPO in the simulated printer (the paper's method), "
+      "optionally after an imitation warm start from the optimal controller");
   cmd->add_option("--config", args->config,
                   "Training configuration (JSON; keys in docs/learning.md); default: "
                   "configs/default.json");
@@ -104,7 +117,7 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--threads", args->threads, "Worker threads (overrides the config's)")
       ->check(CLI::Range(0, 1024));
   cmd->add_option("--stop-after", args->stop_after,
-                  "Stop after this many iterations (then --resume continues)")
+                  "Stop after this many imitation rounds + PPO iterations (then --resume continues)")
       ->check(CLI::NonNegativeNumber);
   cmd->callback([args] { RunTrain(*args); });
 }

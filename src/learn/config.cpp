@@ -159,6 +159,17 @@ void VisitKeys(C& c, V& v) {
   v("target_kl", c.target_kl);
   v("reward_scale", c.reward_scale);
   v("critic_warmup_iterations", c.critic_warmup_iterations);
+  v("imitation_rounds", c.imitation_rounds);
+  v("imitation_crops", c.imitation_crops);
+  v("imitation_beta", c.imitation_beta);
+  v("imitation_keep", c.imitation_keep);
+  v("imitation_epochs", c.imitation_epochs);
+  v("imitation_batch", c.imitation_batch);
+  v("imitation_learning_rate", c.imitation_learning_rate);
+  v("imitation_ridge", c.imitation_ridge);
+  v("imitation_max_samples", c.imitation_max_samples);
+  v("expert_horizon", c.expert_horizon);
+  v("expert_iterations", c.expert_iterations);
   v("threads", c.threads);
   v("checkpoint_every", c.checkpoint_every);
   v("gamut_cache", c.gamut_cache);
@@ -208,6 +219,7 @@ Activation ParseActivation(const std::string& name) {
 
 std::int64_t TrainConfig::Iterations() const {
   const std::int64_t per = StepsPerIteration();
+  if (total_steps == 0) return 0;
   return per > 0 ? std::max<std::int64_t>(1, total_steps / per) : 1;
 }
 
@@ -235,7 +247,28 @@ void Validate(const TrainConfig& c) {
   Require(c.critic_head_gain >= 0, "critic_head_gain", ">= 0");
   Require(c.envs >= 1 && c.envs <= 4096, "envs", "in [1, 4096]");
   Require(c.rollout_steps >= 1 && c.rollout_steps <= 1 << 20, "rollout_steps", ">= 1");
-  Require(c.total_steps >= 1, "total_steps", ">= 1");
+  Require(c.total_steps >= 1 || (c.total_steps == 0 && c.imitation_rounds > 0), "total_steps",
+          ">= 1 (0 only with imitation_rounds > 0)");
+  Require(c.imitation_rounds >= 0 && c.imitation_rounds <= 10000, "imitation_rounds",
+          "in [0, 10000]");
+  Require(c.imitation_crops >= 1 && c.imitation_crops <= 4096, "imitation_crops", "in [1, 4096]");
+  Require(c.imitation_beta >= 0 && c.imitation_beta <= 1, "imitation_beta", "in [0, 1]");
+  Require(c.imitation_keep > 0 && c.imitation_keep <= 1, "imitation_keep", "in (0, 1]");
+  Require(c.imitation_epochs >= 1, "imitation_epochs", ">= 1");
+  Require(c.imitation_batch >= 1, "imitation_batch", ">= 1");
+  Require(c.imitation_learning_rate > 0, "imitation_learning_rate", "> 0");
+  Require(c.imitation_ridge >= 0, "imitation_ridge", ">= 0");
+  Require(c.imitation_max_samples >= 1, "imitation_max_samples", ">= 1");
+  Require(c.expert_horizon >= 1 && c.expert_horizon <= 4096, "expert_horizon", "in [1, 4096]");
+  Require(c.expert_iterations >= 1 && c.expert_iterations <= 1000, "expert_iterations",
+          "in [1, 1000]");
+  if (c.imitation_rounds > 0) {
+    Require(c.observation.action != ActionMode::kResidual, "action",
+            "softmax or residual_log with imitation (the projected residual has no gradient "
+            "through its clipped entries)");
+    Require(!c.mean_command, "mean_command",
+            "false with imitation (imitation fits the command of the mean action)");
+  }
   Require(c.epochs >= 1, "epochs", ">= 1");
   Require(c.minibatches >= 1 && c.minibatches <= c.StepsPerIteration(), "minibatches",
           "in [1, envs * rollout_steps]");

@@ -109,12 +109,27 @@ struct TrainConfig {
   double reward_scale = 0.01;        // rewards (-DeltaE76) are multiplied by this for the critic
   int critic_warmup_iterations = 0;  // first iterations update the critic only
 
+  // Imitation warm start (learn/imitate.h): DAgger rounds with the optimal controller as the
+  // expert, run before PPO. 0 rounds: pure PPO.
+  int imitation_rounds = 0;
+  int imitation_crops = 16;          // crops rolled out (and labelled) per round
+  double imitation_beta = 0.5;       // round r executes the expert's command with probability beta^r
+  double imitation_keep = 1.0;       // fraction of the labelled states kept as samples (random)
+  int imitation_epochs = 2;          // passes over the aggregated samples per round
+  int imitation_batch = 256;         // samples per gradient step
+  double imitation_learning_rate = 1e-3;
+  double imitation_ridge = 0.01;     // added to the loss curvature Q, times its mean diagonal
+  std::int64_t imitation_max_samples = 1'000'000;  // the oldest rounds' samples are dropped beyond
+  int expert_horizon = 15;           // pixels the expert optimises over
+  int expert_iterations = 10;        // its Gauss-Newton iterations
+
   // Run.
   int threads = 2;            // torch intra-op threads and rollout threads
   int checkpoint_every = 10;  // iterations
   std::string gamut_cache;    // gamut LUT cache folder; empty = DefaultCacheDir()
 
-  // Derived: iterations = total_steps / (envs * rollout_steps), at least 1.
+  // Derived: PPO iterations = total_steps / (envs * rollout_steps), at least 1; 0 when
+  // total_steps is 0 (allowed only after imitation rounds).
   std::int64_t Iterations() const;
   std::int64_t StepsPerIteration() const { return static_cast<std::int64_t>(envs) * rollout_steps; }
 };

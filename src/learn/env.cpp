@@ -163,6 +163,14 @@ void BatchEnv::Step(const float* actions, double* commands, double* deposited, f
   }
 }
 
+void BatchEnv::PredictedChamber(int slot, double* m) const {
+  const int n = n_;
+  const double* s = state_.data() + static_cast<std::size_t>(slot) * state_size_;
+  std::copy(s, s + n, m);
+  for (int r = 1; r <= delay_; ++r)
+    for (int i = 0; i < n; ++i) m[i] = keep_ * m[i] + xi_ * s[r * n + i];
+}
+
 void BatchEnv::Observe(int slot) {
   const int n = n_;
   const Sequence& q = seq_[slot];
@@ -180,11 +188,8 @@ void BatchEnv::Observe(int slot) {
     const double* s = state_.data() + static_cast<std::size_t>(slot) * state_size_;
     float* x = extra_buf_.data() + static_cast<std::size_t>(slot) * extra_;
     for (int k = 0; k < state_size_; ++k) x[k] = static_cast<float>(s[k]);
-    // Predicted chamber M_{t+n-1}: the pending commands mixed in, in order.
     double m[kMaxMaterials];
-    std::copy(s, s + n, m);
-    for (int r = 1; r <= delay_; ++r)
-      for (int i = 0; i < n; ++i) m[i] = keep_ * m[i] + xi_ * s[r * n + i];
+    PredictedChamber(slot, m);
     for (int i = 0; i < n; ++i) x[state_size_ + i] = static_cast<float>(m[i]);
   }
 }

@@ -72,6 +72,10 @@ class BatchEnv {
             static_cast<std::size_t>(state_size_)};
   }
 
+  // The predicted chamber M_{t+n-1} of `slot` (materials values): the pending commands mixed
+  // into the chamber in order, the chamber the next command mixes into.
+  void PredictedChamber(int slot, double* m) const;
+
   // Deterministic evaluation of a stochastic policy: with `sigma` (materials values, the
   // policy's standard deviations) set, Step treats each action as the policy's mean m and issues
   // the mean command of the policy, (1/K) sum_k Command(m + sigma * e_k), over a fixed table of

@@ -1,8 +1,13 @@
 // Actor and critic in LibTorch: layers, activations, initialisation, Gaussian log-density.
 #include "learn/networks.h"
 
+#include <fmt/format.h>
+
+#include <algorithm>
 #include <cmath>
 #include <numbers>
+
+#include "util/error.h"
 
 namespace fusedep::learn {
 namespace {
@@ -119,6 +124,21 @@ std::vector<TensorData> ActorCriticImpl::ExportActor() {
   for (const auto& p : actor->named_parameters(true)) add(p.key(), p.value());
   add("log_std", log_std);
   return out;
+}
+
+void ActorCriticImpl::ImportActor(const std::vector<TensorData>& tensors) {
+  torch::NoGradGuard guard;
+  auto set = [&](const std::string& name, torch::Tensor& target) {
+    const auto it = std::find_if(tensors.begin(), tensors.end(),
+                                 [&](const TensorData& d) { return d.name == name; });
+    if (it == tensors.end()) throw Error(fmt::format("actor tensor \"{}\" is missing", name));
+    if (it->shape != target.sizes().vec())
+      throw Error(fmt::format("actor tensor \"{}\" has the wrong shape", name));
+    std::vector<float> values(it->values);
+    target.copy_(torch::from_blob(values.data(), target.sizes(), torch::kFloat32));
+  };
+  for (auto& p : actor->named_parameters(true)) set(p.key(), p.value());
+  set("log_std", log_std);
 }
 
 torch::Tensor GaussianLogProb(const torch::Tensor& mean, const torch::Tensor& log_std,

@@ -45,6 +45,9 @@ class ActorCriticImpl : public torch::nn::Module {
   torch::Tensor log_std;
   // The actor's parameters as plain arrays (NetShapes names; log_std included).
   std::vector<TensorData> ExportActor();
+  // Sets the actor's parameters (and log_std) from arrays ExportActor wrote; throws Error if a
+  // name or shape does not match.
+  void ImportActor(const std::vector<TensorData>& tensors);
 };
 TORCH_MODULE(ActorCritic);
 

@@ -18,10 +18,12 @@
 #include "learn/curve.h"
 #include "learn/data.h"
 #include "learn/env.h"
+#include "learn/imitate.h"
 #include "learn/kernel.h"
 #include "learn/networks.h"
 #include "learn/policy.h"
 #include "learn/rng.h"
+#include "learn/scoring.h"
 #include "learn/train.h"
 #include "print/nozzle.h"
 #include "print/simulate.h"
@@ -48,97 +50,6 @@ void SetThreads(int threads) {
       // Already fixed by an earlier parallel call in this process: harmless.
     }
   });
-}
-
-// Validation and baseline scores over a set of crops.
-struct Score {
-  double de76 = 0;
-  double psnr = 0;
-};
-
-Score ScoreDeposits(const KubelkaMunk& km, const std::vector<Crop>& crops,
-                    const std::vector<std::vector<double>>& deposited) {
-  Score s;
-  double de_sum = 0;
-  std::size_t pixels = 0;
-  std::vector<float> lab, srgb;
-  for (std::size_t c = 0; c < crops.size(); ++c) {
-    const std::size_t steps = crops[c].lab.size() / 3;
-    lab.resize(steps * 3);
-    srgb.resize(steps * 3);
-    MixtureColors(km, deposited[c], srgb, lab);
-    double se = 0;
-    for (std::size_t t = 0; t < steps; ++t) {
-      double d2 = 0;
-      for (int k = 0; k < 3; ++k) {
-        const double dl = lab[t * 3 + k] - crops[c].lab[t * 3 + k];
-        d2 += dl * dl;
-        const double ds =
-            std::clamp(static_cast<double>(srgb[t * 3 + k]), 0.0, 1.0) - crops[c].srgb[t * 3 + k];
-        se += ds * ds;
-      }
-      de_sum += std::sqrt(d2);
-    }
-    pixels += steps;
-    const double mse = se / static_cast<double>(steps * 3);
-    s.psnr += mse > 0 ? 10.0 * std::log10(1.0 / mse) : 100.0;
-  }
-  s.de76 = pixels ? de_sum / static_cast<double>(pixels) : 0;
-  s.psnr = crops.empty() ? 0 : s.psnr / static_cast<double>(crops.size());
-  return s;
-}
-
-// Naive (u_t = inverse_t) or shift rule (u_t = inverse_{t+n}) on the crops.
-Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
-                    const std::vector<Crop>& crops, bool shift) {
-  const int n = km.materials();
-  std::vector<std::vector<double>> deposited(crops.size());
-  for (std::size_t c = 0; c < crops.size(); ++c) {
-    const auto steps = static_cast<std::int64_t>(crops[c].lab.size() / 3);
-    std::vector<double> u(crops[c].inverse);
-    if (shift)
-      for (std::int64_t t = 0; t < steps; ++t) {
-        const std::int64_t p = std::min(t + nozzle.delay, steps - 1);
-        std::copy_n(crops[c].inverse.begin() + p * n, n, u.begin() + t * n);
-      }
-    deposited[c].resize(u.size());
-    NozzleForward<double>(nozzle, n, u, deposited[c]);
-  }
-  return ScoreDeposits(km, crops, deposited);
-}
-
-// The deterministic policy (kernel means) on the crops, all stepped together.
-Score ScorePolicy(const ActorKernel& kernel, const std::vector<float>& sigma,
-                  const ObservationSpec& spec, const KubelkaMunk& km, const NozzleParams& nozzle,
-                  const std::vector<Crop>& crops, int threads) {
-  const int n = km.materials();
-  const int e_count = static_cast<int>(crops.size());
-  if (e_count == 0) return {};
-  BatchEnv env(spec, km, nozzle, e_count);
-  env.SetMeanCommand(sigma);
-  std::vector<std::vector<double>> deposited(crops.size());
-  for (int e = 0; e < e_count; ++e) {
-    const auto steps = static_cast<std::int64_t>(crops[e].lab.size() / 3);
-    deposited[e].assign(static_cast<std::size_t>(steps) * n, 0.0);
-    env.Start(e, {crops[e].lab.data(), crops[e].inverse.data(), steps}, 0, steps);
-  }
-  std::vector<float> mean(static_cast<std::size_t>(e_count) * n);
-  std::vector<double> dep(static_cast<std::size_t>(e_count) * n);
-  std::vector<std::int64_t> at(e_count);
-  for (;;) {
-    bool any = false;
-    for (int e = 0; e < e_count; ++e) {
-      at[e] = env.step(e);
-      any = any || !env.done(e);
-    }
-    if (!any) break;
-    kernel.Forward(env.window(), env.extra(), e_count, mean.data(), threads);
-    env.Step(mean.data(), nullptr, dep.data(), nullptr);
-    for (int e = 0; e < e_count; ++e)
-      if (at[e] < static_cast<std::int64_t>(deposited[e].size() / n))
-        std::copy_n(dep.begin() + e * n, n, deposited[e].begin() + at[e] * n);
-  }
-  return ScoreDeposits(km, crops, deposited);
 }
 
 // One row of curve.csv.
@@ -247,7 +158,7 @@ struct SlotRecord {
 
 }  // namespace
 
-TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run_dir, bool resume,
+TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run_dir, bool resume_in,
                   const TrainProgressFn& progress, const TrainOptions& options) {
   TrainConfig config = config_in;
   config.observation.delay = config.delay;
@@ -282,7 +193,13 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
   if (ec)
     throw Error(fmt::format("cannot create run folder {}: {}", run_dir.string(), ec.message()));
   const auto checkpoint_path = run_dir / "checkpoint.bin";
+  bool resume = resume_in;
   std::string checkpoint;
+  // With imitation rounds, a run without a PPO checkpoint resumes its imitation phase.
+  const bool imitation_resume = resume && config.imitation_rounds > 0 &&
+                                !std::filesystem::exists(checkpoint_path) &&
+                                std::filesystem::exists(run_dir / "imitation-checkpoint.bin");
+  if (imitation_resume) resume = false;
   if (resume) {
     if (!std::filesystem::exists(checkpoint_path))
       throw Error(fmt::format("cannot resume: {} does not exist", checkpoint_path.string()));
@@ -324,6 +241,47 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
   torch::optim::Adam optimizer(
       model->parameters(), torch::optim::AdamOptions(config.learning_rate).eps(config.adam_eps));
 
+  // Imitation warm start (imitate.h), unless PPO itself is being resumed.
+  double imitation_seconds = 0;
+  int imitation_rounds = 0;
+  if (config.imitation_rounds > 0 && !resume) {
+    ImitationSetup is;
+    is.config = &config;
+    is.km = &km;
+    is.nozzle = nozzle;
+    is.data = &data;
+    is.usable = usable;
+    is.validation = &val_crops;
+    is.run_dir = run_dir;
+    is.config_json = config_json;
+    is.material_names = materials.Names();
+    WriteFileAtomically(run_dir / "config.json", config_json + "\n");
+    const int stop_rounds =
+        options.stop_after > 0
+            ? static_cast<int>(std::min<std::int64_t>(options.stop_after, config.imitation_rounds))
+            : 0;
+    const ImitationResult ir = Imitate(is, model, imitation_resume, stop_rounds, progress);
+    imitation_seconds = ir.seconds;
+    imitation_rounds = ir.rounds;
+    const bool stopped_before_ppo = options.stop_after > 0 &&
+                                    options.stop_after <= config.imitation_rounds &&
+                                    config.Iterations() > 0;
+    if (!ir.finished || stopped_before_ppo) {
+      TrainResult early;
+      early.imitation_rounds = ir.rounds;
+      early.seconds = ir.seconds;
+      early.naive_de76 = naive.de76;
+      early.naive_psnr = naive.psnr;
+      early.shift_de76 = shift.de76;
+      early.shift_psnr = shift.psnr;
+      early.val_de76 = ir.best.de76;
+      early.val_psnr = ir.best.psnr;
+      return early;
+    }
+  } else if (config.imitation_rounds > 0) {
+    imitation_rounds = config.imitation_rounds;
+  }
+
   // Environment.
   const int envs = config.envs, T = config.rollout_steps;
   BatchEnv env(spec, km, nozzle, envs);
@@ -342,7 +300,7 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
   };
 
   std::int64_t iteration = 0, env_steps = 0;
-  double elapsed_before = 0;
+  double elapsed_before = imitation_seconds;
   std::vector<Row> rows;
   const std::int64_t iterations = config.Iterations();
 
@@ -547,7 +505,9 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
   result.shift_de76 = shift.de76;
   result.shift_psnr = shift.psnr;
   const std::int64_t stop =
-      options.stop_after > 0 ? std::min(options.stop_after, iterations) : iterations;
+      options.stop_after > 0
+          ? std::min(options.stop_after - config.imitation_rounds, iterations)
+          : iterations;
   const std::int64_t first_iteration = iteration;
   const auto loop_start = Clock::now();
 
@@ -746,6 +706,7 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
   if (rows.size() > 0 && iteration == first_iteration) write_curve();
 
   result.iterations = iteration;
+  result.imitation_rounds = imitation_rounds;
   result.env_steps = env_steps;
   result.seconds = elapsed();
   result.finished = iteration >= iterations;

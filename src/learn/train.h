@@ -44,13 +44,14 @@ struct TrainProgress {
 using TrainProgressFn = std::function<void(const TrainProgress&)>;
 
 struct TrainOptions {
-  // Stop (with a checkpoint) after this many iterations in total; 0 runs to the end. For
-  // interrupting a run deliberately, e.g. in tests of resume.
+  // Stop (with a checkpoint) after this many iterations in total, imitation rounds counted first;
+  // 0 runs to the end. For interrupting a run deliberately, e.g. in tests of resume.
   std::int64_t stop_after = 0;
 };
 
 struct TrainResult {
-  std::int64_t iterations = 0;  // completed, in total
+  std::int64_t iterations = 0;  // PPO iterations completed, in total
+  int imitation_rounds = 0;     // imitation rounds completed (imitate.h)
   std::int64_t env_steps = 0;
   double seconds = 0;
   bool finished = false;  // false when stopped early (stop_after)

@@ -1,0 +1,97 @@
+// Validation scores of policies and baselines on fixed crops (scoring.h).
+#include "learn/scoring.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "learn/env.h"
+#include "print/simulate.h"
+
+namespace fusedep::learn {
+
+Score ScoreDeposits(const KubelkaMunk& km, const std::vector<Crop>& crops,
+                    const std::vector<std::vector<double>>& deposited) {
+  Score s;
+  double de_sum = 0;
+  std::size_t pixels = 0;
+  std::vector<float> lab, srgb;
+  for (std::size_t c = 0; c < crops.size(); ++c) {
+    const std::size_t steps = crops[c].lab.size() / 3;
+    lab.resize(steps * 3);
+    srgb.resize(steps * 3);
+    MixtureColors(km, deposited[c], srgb, lab);
+    double se = 0;
+    for (std::size_t t = 0; t < steps; ++t) {
+      double d2 = 0;
+      for (int k = 0; k < 3; ++k) {
+        const double dl = lab[t * 3 + k] - crops[c].lab[t * 3 + k];
+        d2 += dl * dl;
+        const double ds =
+            std::clamp(static_cast<double>(srgb[t * 3 + k]), 0.0, 1.0) - crops[c].srgb[t * 3 + k];
+        se += ds * ds;
+      }
+      de_sum += std::sqrt(d2);
+    }
+    pixels += steps;
+    const double mse = se / static_cast<double>(steps * 3);
+    s.psnr += mse > 0 ? 10.0 * std::log10(1.0 / mse) : 100.0;
+  }
+  s.de76 = pixels ? de_sum / static_cast<double>(pixels) : 0;
+  s.psnr = crops.empty() ? 0 : s.psnr / static_cast<double>(crops.size());
+  return s;
+}
+
+// Naive (u_t = inverse_t) or shift rule (u_t = inverse_{t+n}) on the crops.
+Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
+                    const std::vector<Crop>& crops, bool shift) {
+  const int n = km.materials();
+  std::vector<std::vector<double>> deposited(crops.size());
+  for (std::size_t c = 0; c < crops.size(); ++c) {
+    const auto steps = static_cast<std::int64_t>(crops[c].lab.size() / 3);
+    std::vector<double> u(crops[c].inverse);
+    if (shift)
+      for (std::int64_t t = 0; t < steps; ++t) {
+        const std::int64_t p = std::min(t + nozzle.delay, steps - 1);
+        std::copy_n(crops[c].inverse.begin() + p * n, n, u.begin() + t * n);
+      }
+    deposited[c].resize(u.size());
+    NozzleForward<double>(nozzle, n, u, deposited[c]);
+  }
+  return ScoreDeposits(km, crops, deposited);
+}
+
+// The deterministic policy (kernel means) on the crops, all stepped together.
+Score ScorePolicy(const ActorKernel& kernel, const std::vector<float>& sigma,
+                  const ObservationSpec& spec, const KubelkaMunk& km, const NozzleParams& nozzle,
+                  const std::vector<Crop>& crops, int threads) {
+  const int n = km.materials();
+  const int e_count = static_cast<int>(crops.size());
+  if (e_count == 0) return {};
+  BatchEnv env(spec, km, nozzle, e_count);
+  env.SetMeanCommand(sigma);
+  std::vector<std::vector<double>> deposited(crops.size());
+  for (int e = 0; e < e_count; ++e) {
+    const auto steps = static_cast<std::int64_t>(crops[e].lab.size() / 3);
+    deposited[e].assign(static_cast<std::size_t>(steps) * n, 0.0);
+    env.Start(e, {crops[e].lab.data(), crops[e].inverse.data(), steps}, 0, steps);
+  }
+  std::vector<float> mean(static_cast<std::size_t>(e_count) * n);
+  std::vector<double> dep(static_cast<std::size_t>(e_count) * n);
+  std::vector<std::int64_t> at(e_count);
+  for (;;) {
+    bool any = false;
+    for (int e = 0; e < e_count; ++e) {
+      at[e] = env.step(e);
+      any = any || !env.done(e);
+    }
+    if (!any) break;
+    kernel.Forward(env.window(), env.extra(), e_count, mean.data(), threads);
+    env.Step(mean.data(), nullptr, dep.data(), nullptr);
+    for (int e = 0; e < e_count; ++e)
+      if (at[e] < static_cast<std::int64_t>(deposited[e].size() / n))
+        std::copy_n(dep.begin() + e * n, n, deposited[e].begin() + at[e] * n);
+  }
+  return ScoreDeposits(km, crops, deposited);
+}
+
+}  // namespace fusedep::learn
