@@ -57,6 +57,9 @@ Command ParseLine(std::string line) {
 struct ParsedMove {
   double x0, y0, x1, y1, e;
   std::vector<double> mix;  // fractions per channel, in channel order
+  double z1;                // Z at the end of the move
+  int pass;                 // strata G-code: the stratum (from 0) whose pass it is in; else -1
+  bool purge;               // strata G-code: a purge line
 };
 
 struct ParsedProgram {
@@ -76,7 +79,8 @@ ParsedProgram Interpret(const std::string& gcode, std::size_t n) {
   ParsedProgram prog;
   std::vector<double> mix(n, std::nan("")), collector(n, 0.0);
   double x = 0, y = 0, z = 0;
-  bool relative = false, in_image = false, in_header = true;
+  bool relative = false, in_image = false, in_header = true, in_purge = false;
+  int pass = -1;
   std::istringstream in(gcode);
   std::string line;
   auto set_mix = [&](const std::vector<double>& raw, bool normalise) {
@@ -93,6 +97,11 @@ ParsedProgram Interpret(const std::string& gcode, std::size_t n) {
     if (line.rfind("; --- image", 0) == 0) in_image = true;
     if (line.rfind("; --- end_gcode", 0) == 0) in_image = false;
     if (line.rfind("; ---", 0) == 0) in_header = false;
+    if (line.rfind("; --- stratum ", 0) == 0) {
+      ++pass;
+      in_purge = false;
+    }
+    if (line.rfind("; --- purge", 0) == 0) in_purge = true;
     if (in_header && line.rfind(";", 0) == 0) prog.header.push_back(line);
     const Command c = ParseLine(line);
     if (c.code.empty()) continue;
@@ -132,7 +141,7 @@ ParsedProgram Interpret(const std::string& gcode, std::size_t n) {
       const double e = c.Has('E') ? c.Num('E') : 0.0;
       if (in_image) {
         prog.image_e += e;
-        if (e > 0 && (nx != x || ny != y)) prog.moves.push_back({x, y, nx, ny, e, mix});
+        if (e > 0 && (nx != x || ny != y)) prog.moves.push_back({x, y, nx, ny, e, mix, nz, pass, in_purge});
       }
       x = nx;
       y = ny;
@@ -465,6 +474,101 @@ TEST(Gcode, FlavourOverrideWins) {
   p.flavor = GcodeFlavor::kRrf;
   const std::string marlin = WriteGcode(p, path, u, Names(5), GcodeFlavor::kMarlin);
   EXPECT_EQ(marlin.find("M567"), std::string::npos);
+}
+
+// ---- Strata (the sublayer method) -----------------------------------------------------------
+
+// Random stratum thicknesses (raster order, pixels x k, rows on the simplex, some exact zeros).
+std::vector<double> RandomThickness(std::size_t pixels, int k, std::uint32_t seed) {
+  const Mixtures m = JumpyCommands(pixels, k, seed);
+  return m.w;
+}
+
+class StrataGcode : public ::testing::TestWithParam<Mode> {};
+
+TEST_P(StrataGcode, OnePassPerStratumWithConstantMixAndExtrusionFromThickness) {
+  PrinterDescription printer = DefaultPrinter();
+  printer.marlin_mixing = GetParam().mixing;
+  const Path path = Path::Serpentine(7, 4);
+  const int k = 3, purge = 11;
+  const Mixtures strata = JumpyCommands(k, 3, 5);
+  const std::vector<double> thickness = RandomThickness(28, k, 9);
+  const std::string gcode =
+      WriteStrataGcode(printer, path, strata, thickness, Names(3), GetParam().flavor, purge);
+  const ParsedProgram prog = Interpret(gcode, 3);
+  EXPECT_LT(prog.mix_sum_error, 1e-12);
+  EXPECT_TRUE(prog.saw_relative_e);
+
+  const double area = std::numbers::pi * std::pow(printer.filament_diameter / 2, 2);
+  const double h = printer.layer_height;
+  const double z0 = printer.origin[2] - h;
+  std::vector<double> below(28, 0.0);
+  std::vector<std::size_t> next(k, 0);   // first path step not yet matched, per pass
+  std::vector<std::size_t> moves(k, 0);  // extruding moves seen, per pass
+  int purges = 0;
+  for (const ParsedMove& m : prog.moves) {
+    if (m.purge) {
+      ++purges;
+      EXPECT_NEAR(m.e, purge * printer.pixel_pitch * printer.line_width * h / area, 1e-6);
+      for (int i = 0; i < 3; ++i) EXPECT_NEAR(m.mix[i], strata.row(m.pass + 1)[i], 1e-4);
+      continue;
+    }
+    ASSERT_GE(m.pass, 0);
+    ASSERT_LT(m.pass, k);
+    // The interpreter lists extruding moves only: skip the pass's zero-thickness steps.
+    auto t = static_cast<std::int64_t>(next[m.pass]);
+    while (t < path.steps() && thickness[path.PixelAt(t) * k + m.pass] == 0) ++t;
+    ASSERT_LT(t, path.steps());
+    next[m.pass] = static_cast<std::size_t>(t) + 1;
+    ++moves[m.pass];
+    const auto p = static_cast<std::size_t>(path.PixelAt(t));
+    // Constant mix: every move of the pass carries the stratum's mix (to the printed decimals).
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(m.mix[i], strata.row(m.pass)[i], 1e-4) << "step " << t;
+    // Position: the pixel's centre; Z the top of the strata so far; E from the thickness.
+    EXPECT_NEAR(m.x1, printer.origin[0] + path.ColAt(t) * printer.pixel_pitch, 1e-3);
+    EXPECT_NEAR(m.y1, printer.origin[1] + (3 - path.RowAt(t)) * printer.pixel_pitch, 1e-3);
+    const double th = thickness[p * k + m.pass];
+    below[p] += th;
+    EXPECT_NEAR(m.z1, z0 + h * below[p], 1e-3) << "step " << t;
+    EXPECT_NEAR(m.e, th * h * printer.line_width * printer.pixel_pitch / area, 1.5e-7)
+        << "step " << t;
+  }
+  EXPECT_EQ(purges, k - 1);
+  // Every pass visits every step with positive thickness once (zero-thickness moves extrude
+  // nothing, so the interpreter does not list them); the whole layer ends at origin z.
+  for (int pass = 0; pass < k; ++pass) {
+    std::size_t positive = 0;
+    for (std::size_t p = 0; p < 28; ++p) positive += thickness[p * k + pass] > 0;
+    EXPECT_EQ(moves[pass], positive) << "pass " << pass;
+  }
+  for (double b : below) EXPECT_NEAR(b, 1.0, 1e-12);
+}
+
+INSTANTIATE_TEST_SUITE_P(AllFlavours, StrataGcode, ::testing::ValuesIn(kModes), ModeName);
+
+TEST(StrataGcodeInput, RejectsBadPlans) {
+  const PrinterDescription printer = DefaultPrinter();
+  const Path path = Path::Serpentine(3, 2);
+  Mixtures strata(2, 3);
+  strata.row(0)[0] = 1;
+  strata.row(1)[2] = 1;
+  std::vector<double> th(12, 0.5);
+  EXPECT_NO_THROW(WriteStrataGcode(printer, path, strata, th, Names(3), printer.flavor, 5));
+  std::vector<double> bad = th;
+  bad[3] = 0.7;  // pixel 1 sums to 1.2
+  EXPECT_THROW(WriteStrataGcode(printer, path, strata, bad, Names(3), printer.flavor, 5), Error);
+  bad = th;
+  bad[0] = -0.5;
+  bad[1] = 1.5;
+  EXPECT_THROW(WriteStrataGcode(printer, path, strata, bad, Names(3), printer.flavor, 5), Error);
+  EXPECT_THROW(WriteStrataGcode(printer, path, strata, std::vector<double>(10, 0.5), Names(3),
+                                printer.flavor, 5),
+               Error);
+  Mixtures off = strata;
+  off.row(1)[0] = 0.5;  // sums to 1.5
+  EXPECT_THROW(WriteStrataGcode(printer, path, off, th, Names(3), printer.flavor, 5), Error);
+  EXPECT_THROW(WriteStrataGcode(printer, path, strata, th, Names(2), printer.flavor, 5), Error);
+  EXPECT_THROW(WriteStrataGcode(printer, path, strata, th, Names(3), printer.flavor, -1), Error);
 }
 
 }  // namespace

@@ -1,13 +1,16 @@
 // Options and steps the fusedep subcommands share: materials, gamut table, threads, images.
 #pragma once
 #include <CLI/CLI.hpp>
+#include <cstdint>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "color/gamut.h"
 #include "color/materials.h"
 #include "control/controller.h"
 #include "control/optimal.h"
+#include "control/sublayer.h"
 #include "eval/report.h"
 #include "image/image.h"
 #include "print/nozzle.h"
@@ -69,8 +72,12 @@ struct PrintArgs {
 struct PrintResult {
   int width = 0, height = 0;
   double psnr = 0, ssim = 0, de76 = 0, de2000 = 0;
+  Scores scores;
   double seconds = 0, plan_seconds = 0;
-  Image target, print;  // target.png and print.png
+  Image target, print;             // target.png and print.png
+  std::vector<std::string> files;  // the other files written, in order
+  int strata = 0;                  // sublayer: the number of strata (0 for other controllers)
+  std::string sublayer_note;       // sublayer: how many pixels were out of the CMY gamut
 };
 // Runs the whole print job and writes its outputs into a.output (each file atomically, after
 // everything has been computed). Metrics compare target.png with print.png.
@@ -98,6 +105,34 @@ struct PrintedTarget {
 // Plans the target with a controller, simulates the print and scores it against the target.
 PrintedTarget PrintTarget(const PreparedTarget& target, Controller& controller,
                           const ControllerProgressFn& progress = {});
+
+// The stratified baseline (control/sublayer.h) in the same pipeline: it is not a Controller (its
+// plan is strata and thicknesses, not a command sequence), so `print` and `eval` call this for
+// the controller name kSublayerController instead of PrintTarget.
+inline constexpr const char* kSublayerController = "sublayer";
+// A colour the CMY gamut map moves by more than this (mean CIEDE76 units) was out of the gamut.
+inline constexpr double kOutOfGamutDeltaE = 1.0;
+struct SublayerPrinted {
+  SublayerPlan plan;
+  Image cmy_target;               // target-cmy.png: the image mapped into the CMY gamut
+  Image print;                    // print.png: the strata's true (Kubelka-Munk) appearance
+  Scores scores;                  // print vs the target all controllers are scored against
+  Scores cmy_scores;              // print vs cmy_target
+  std::int64_t out_of_gamut = 0;  // pixels the CMY gamut map moved by > kOutOfGamutDeltaE
+  // CIEDE76 of the strata seen under the linear model against the linear model's colour of each
+  // pixel's mixture w(t): the method's own accuracy, zero up to round-off.
+  double linear_error_max = 0, linear_error_mean = 0;
+  // Mean CIEDE76 between the CMY target and the linear model's colour of w(t): how far the
+  // linear model's idea of the target is from the true one.
+  double linear_shift_mean = 0;
+  double plan_seconds = 0, simulate_seconds = 0, score_seconds = 0;
+  // The costs and diagnostics, as metrics.json and results.json report them.
+  nlohmann::json Details(const NozzleParams& nozzle) const;
+};
+// Maps `source` (at its print size) into the CMY gamut of `cmy_gamut` (a GamutMap of
+// SublayerMaterials), plans the strata, renders their appearance and scores it against `target`
+// (target.png of PrepareTarget) and against the CMY target.
+SublayerPrinted PrintSublayer(const Image& source, const GamutMap& cmy_gamut, const Image& target);
 
 // Registration of each subcommand (one file each).
 void RegisterGamutCommand(CLI::App& app);

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <memory>
 #include <new>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -113,7 +114,7 @@ struct EvalImage {
 
 struct EvalController {
   std::string name;
-  std::unique_ptr<Controller> controller;
+  std::unique_ptr<Controller> controller;  // null for the sublayer method (PrintSublayer)
 };
 
 std::vector<float> UnitFloat(const Image& img) {
@@ -147,9 +148,15 @@ int RunEval(const EvalArgs& a) {
   // Controllers first: a typo fails before any work.
   const std::vector<std::string> registered = ControllerNames();
   std::vector<EvalController> controllers;
+  std::optional<Materials> cmy;  // the sublayer method's CMY subset, when it was asked for
   for (const std::string& name : names) {
     try {
-      controllers.push_back({name, MakeController(name, a.controller_options)});
+      if (name == kSublayerController) {
+        cmy = SublayerMaterials(materials);
+        controllers.push_back({name, nullptr});
+      } else {
+        controllers.push_back({name, MakeController(name, a.controller_options)});
+      }
       report.controllers.push_back(name);
     } catch (const Error& e) {
       const bool known = kKnownControllers.count(name) ||
@@ -198,6 +205,8 @@ int RunEval(const EvalArgs& a) {
                             images_dir.string(), files.size(), files.size() == 1 ? "" : "s"));
 
   const GamutMap gamut = LoadGamut(materials, a.common);
+  std::optional<GamutMap> cmy_gamut;
+  if (cmy) cmy_gamut.emplace(LoadGamut(*cmy, a.common));
   report.settings = {
       {"images", images_dir.string()},
       {"width", a.width},
@@ -225,7 +234,6 @@ int RunEval(const EvalArgs& a) {
     result.width = image.source.width;
     result.height = image.source.height;
     const PreparedTarget target = PrepareTarget(image.source, gamut, a.nozzle);
-    image.source = Image{};
     const std::vector<float> target_f = UnitFloat(target.target);
     std::vector<Panel> panels = {{"target", target.target}};
     std::vector<ErrorPanel> errors;
@@ -234,18 +242,28 @@ int RunEval(const EvalArgs& a) {
       bar.Update(done, note);
       try {
         const auto start = Clock::now();
-        const PrintedTarget p =
-            PrintTarget(target, *c.controller, [&](double fraction, const std::string&) {
-              bar.Update(done + std::clamp(fraction, 0.0, 1.0), note);
-            });
         ControllerRun run;
         run.controller = c.name;
-        run.scores = p.scores;
-        run.plan_seconds = p.plan_seconds;
+        Image print;
+        if (!c.controller) {  // sublayer: scored against the same target as every row
+          const SublayerPrinted s = PrintSublayer(image.source, *cmy_gamut, target.target);
+          run.scores = s.scores;
+          run.plan_seconds = s.plan_seconds;
+          run.details = s.Details(a.nozzle);
+          print = s.print;
+        } else {
+          PrintedTarget p =
+              PrintTarget(target, *c.controller, [&](double fraction, const std::string&) {
+                bar.Update(done + std::clamp(fraction, 0.0, 1.0), note);
+              });
+          run.scores = p.scores;
+          run.plan_seconds = p.plan_seconds;
+          print = std::move(p.print);
+        }
         run.seconds = Seconds(start);
         result.runs.push_back(run);
-        panels.push_back({c.name, p.print});
-        errors.push_back({c.name, DeltaE76Map(target_f, UnitFloat(p.print))});
+        panels.push_back({c.name, print});
+        errors.push_back({c.name, DeltaE76Map(target_f, UnitFloat(print))});
       } catch (const std::bad_alloc&) {
         throw;
       } catch (const std::exception& e) {  // Error, or one from a controller's library
@@ -256,6 +274,8 @@ int RunEval(const EvalArgs& a) {
       done += 1;
       bar.Update(done, note);
     }
+
+    image.source = Image{};
 
     // Figures: the strip with insets of the target's busiest window, and the error maps.
     const int side = a.inset > 0 ? a.inset : std::max(4, std::min(result.width, result.height) / 5);
@@ -315,7 +335,7 @@ void RegisterEvalCommand(CLI::App& app) {
                   "Folder of images (PNG or JPEG); LICENSE* and README* files are ignored")
       ->required();
   cmd->add_option("--controllers", args->controllers,
-                  "Comma-separated controllers, e.g. naive,delay,optimal,learned")
+                  "Comma-separated controllers, e.g. naive,delay,optimal,learned,sublayer")
       ->required();
   cmd->add_option("-o,--output", args->output, "Output folder")->required();
   cmd->add_option("--width", args->width, "Print every image at this width (default: its own)")

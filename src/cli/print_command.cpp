@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <nlohmann/json.hpp>
 
 #include "cli/common.h"
@@ -68,9 +69,52 @@ PrintedTarget PrintTarget(const PreparedTarget& t, Controller& controller,
   return p;
 }
 
+namespace {
+
+// The thickness data of a sublayer plan: `row,col,stratum1,...` in raster order, each value a
+// fraction of the layer height in the shortest form that reads back to the same double.
+std::string ThicknessCsv(const SublayerPlan& plan) {
+  const std::size_t k = plan.strata.rows();
+  std::string csv = "row,col";
+  for (std::size_t i = 0; i < k; ++i) csv += fmt::format(",stratum{}", i + 1);
+  csv += "\n";
+  for (int r = 0; r < plan.height; ++r)
+    for (int c = 0; c < plan.width; ++c) {
+      const std::size_t p = static_cast<std::size_t>(r) * plan.width + c;
+      csv += fmt::format("{},{}", r, c);
+      for (std::size_t i = 0; i < k; ++i) csv += fmt::format(",{}", plan.thickness[p * k + i]);
+      csv += "\n";
+    }
+  return csv;
+}
+
+// strata.json: what each pass prints, and where the thicknesses are.
+nlohmann::json StrataJson(const SublayerPrinted& s, const PrinterDescription& printer,
+                          const NozzleParams& nozzle) {
+  nlohmann::json j;
+  j["method"] =
+      "sublayer: the stratified baseline of Song et al. 2019 (docs/sublayer.md); each stratum "
+      "is one pass over the layer with one constant mix, printed in this order";
+  j["materials"] = std::vector<std::string>(kSublayerPrimaries.begin(), kSublayerPrimaries.end());
+  j["width"] = s.plan.width;
+  j["height"] = s.plan.height;
+  j["layer_height_mm"] = printer.layer_height;
+  j["thickness_file"] = "thickness.csv";
+  j["thickness_units"] = "fraction of the layer height; the strata of a pixel sum to 1";
+  const nlohmann::json d = s.Details(nozzle);
+  j["strata"] = d["strata_mixtures"];
+  j["time_factor"] = d["time_factor"];
+  j["purges"] = d["purges"];
+  j["purge_steps"] = d["purge_steps"];
+  return j;
+}
+
+}  // namespace
+
 PrintResult PrintImage(const PrintArgs& a) {
   const auto start = Clock::now();
   PrintResult r;
+  const bool sublayer = a.controller == kSublayerController;
   const Image source = LoadTargetImage(a.image, a.width);
   const Materials materials = LoadMaterialsOption(a.common);
   CheckNozzle(a.nozzle, materials);
@@ -78,7 +122,14 @@ PrintResult PrintImage(const PrintArgs& a) {
   const PrinterDescription printer = LoadPrinter(printer_file);
   const GcodeFlavor flavor =
       a.gcode_flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.gcode_flavor);
-  auto controller = MakeController(a.controller, a.controller_options);
+  // The sublayer method is not a Controller (control/sublayer.h); it needs the CMY materials.
+  std::unique_ptr<Controller> controller;
+  std::optional<Materials> cmy;
+  if (sublayer) {
+    cmy = SublayerMaterials(materials);
+  } else {
+    controller = MakeController(a.controller, a.controller_options);
+  }
   if (printer.bed_size) {  // fail before the work, not after it
     const double x = printer.origin[0] + source.width * printer.pixel_pitch;
     const double y = printer.origin[1] + source.height * printer.pixel_pitch;
@@ -102,29 +153,57 @@ PrintResult PrintImage(const PrintArgs& a) {
   // The same two stages as `fusedep eval`, so both report the same numbers.
   const PreparedTarget target = PrepareTarget(source, gamut, a.nozzle);
   stage("gamut_map");
-  const PrintedTarget p = PrintTarget(target, *controller, a.progress);
-  stages["plan"] = p.plan_seconds;
-  stages["simulate"] = p.simulate_seconds;
-  stages["metrics"] = p.score_seconds;
-  since = Clock::now();
   const Path& path = *target.path;
-  const Mixtures& commands = p.commands;
-  r.plan_seconds = p.plan_seconds;
   r.target = target.target;
-  r.print = p.print;
-  r.psnr = p.scores.psnr;
-  r.ssim = p.scores.ssim;  // NaN (null in JSON) for prints under 11 px
-  r.de76 = p.scores.de76;
-  r.de2000 = p.scores.de2000;
   r.width = source.width;
   r.height = source.height;
 
   // Everything is computed before anything is written: a failure leaves no partial output.
-  const std::string csv = FeedRatesCsv(path, commands, materials.Names());
-  const std::string gcode = WriteGcode(printer, path, commands, materials.Names(), flavor);
+  nlohmann::json m;
+  std::vector<std::pair<std::string, std::string>> files;  // name, content (besides the PNGs)
+  Image cmy_target;
+  if (sublayer) {
+    const GamutMap cmy_gamut = LoadGamut(*cmy, a.common);
+    stage("cmy_gamut_table");
+    const SublayerPrinted s = PrintSublayer(source, cmy_gamut, target.target);
+    stages["plan"] = s.plan_seconds;
+    stages["simulate"] = s.simulate_seconds;
+    stages["metrics"] = s.score_seconds;
+    since = Clock::now();
+    r.plan_seconds = s.plan_seconds;
+    r.print = s.print;
+    r.scores = s.scores;
+    r.sublayer_note = s.Details(a.nozzle)["cmy_gamut"]["note"];
+    r.strata = s.plan.strata_count();
+    cmy_target = s.cmy_target;
+    const std::string gcode = WriteStrataGcode(printer, path, s.plan.strata, s.plan.thickness,
+                                               cmy->Names(), flavor, PurgeSteps(a.nozzle));
+    files = {{"strata.json", StrataJson(s, printer, a.nozzle).dump(2) + "\n"},
+             {"thickness.csv", ThicknessCsv(s.plan)},
+             {"print.gcode", gcode}};
+    const nlohmann::json d = s.Details(a.nozzle);
+    m["time_factor"] = d["time_factor"];
+    m["purges"] = d["purges"];
+    m["note"] = d["cmy_gamut"]["note"];
+    m["sublayer"] = d;
+  } else {
+    const PrintedTarget p = PrintTarget(target, *controller, a.progress);
+    stages["plan"] = p.plan_seconds;
+    stages["simulate"] = p.simulate_seconds;
+    stages["metrics"] = p.score_seconds;
+    since = Clock::now();
+    r.plan_seconds = p.plan_seconds;
+    r.print = p.print;
+    r.scores = p.scores;
+    files = {{"feedrates.csv", FeedRatesCsv(path, p.commands, materials.Names())},
+             {"print.gcode", WriteGcode(printer, path, p.commands, materials.Names(), flavor)}};
+  }
+  r.psnr = r.scores.psnr;
+  r.ssim = r.scores.ssim;  // NaN (null in JSON) for prints under 11 px
+  r.de76 = r.scores.de76;
+  r.de2000 = r.scores.de2000;
   stage("csv_gcode");
   r.seconds = Seconds(start);
-  nlohmann::json m;
   m["image"] = a.image;
   m["controller"] = a.controller;
   m["width"] = r.width;
@@ -147,13 +226,14 @@ PrintResult PrintImage(const PrintArgs& a) {
   m["path"] = path.name();
   m["metrics_on"] = "target.png vs print.png (8-bit sRGB / 255)";
   m["fusedep_version"] = kVersion;
+  files.emplace_back("metrics.json", m.dump(2) + "\n");
 
   const fs::path dir = a.output;
   SavePng(dir / "target.png", r.target);
+  if (sublayer) SavePng(dir / "target-cmy.png", cmy_target);
   SavePng(dir / "print.png", r.print);
-  WriteFileAtomically(dir / "feedrates.csv", csv);
-  WriteFileAtomically(dir / "print.gcode", gcode);
-  WriteFileAtomically(dir / "metrics.json", m.dump(2) + "\n");
+  for (const auto& [name, content] : files) WriteFileAtomically(dir / name, content);
+  for (const auto& [name, content] : files) r.files.push_back(name);
   return r;
 }
 
@@ -166,7 +246,11 @@ void RunPrint(const PrintArgs& a) {
       "{}: {} controller, {}x{} px: PSNR {:.2f} dB, SSIM {:.4f}, DeltaE76 {:.2f}, "
       "DeltaE2000 {:.2f} ({:.2f} s)\n",
       a.output, a.controller, r.width, r.height, r.psnr, r.ssim, r.de76, r.de2000, r.seconds);
-  fmt::print("  wrote target.png, print.png, feedrates.csv, print.gcode, metrics.json\n");
+  if (r.strata > 0)
+    fmt::print("  {} strata: print time x {}, {} purge{}; {}\n", r.strata, r.strata, r.strata - 1,
+               r.strata == 2 ? "" : "s", r.sublayer_note);
+  fmt::print("  wrote target.png, {}print.png, {}\n", r.strata > 0 ? "target-cmy.png, " : "",
+             fmt::join(r.files, ", "));
 }
 
 }  // namespace
@@ -178,7 +262,10 @@ void RegisterPrintCommand(CLI::App& app) {
   cmd->add_option("IMAGE", args->image, "Target image (PNG or JPEG)")->required();
   cmd->add_option("-o,--output", args->output, "Output folder")->capture_default_str();
   cmd->add_option("--controller", args->controller,
-                  "learned, optimal, delay, naive or sublayer (see README)")
+                  "learned, optimal, delay, naive or sublayer (see README). sublayer is the "
+                  "stratified CMY baseline of Song et al. 2019: it needs cyan, magenta and yellow "
+                  "in the materials, maps the image into their gamut and writes target-cmy.png, "
+                  "strata.json and thickness.csv instead of feedrates.csv (docs/sublayer.md)")
       ->capture_default_str();
   cmd->add_option("--width", args->width, "Print at this width in pixels (default: the image's)")
       ->check(CLI::PositiveNumber);

@@ -6,6 +6,7 @@
 #include "print/feedrates.h"
 #include "print/simulate.h"
 #include "util/error.h"
+#include "util/files.h"
 
 namespace fusedep::cli {
 
@@ -21,7 +22,17 @@ void RunSimulate(const SimulateArgs& a) {
   ApplyThreads(a.common.threads);
   const Materials materials = LoadMaterialsOption(a.common);
   CheckNozzle(a.nozzle, materials);
-  const FeedRates rates = LoadFeedRates(a.feedrates);
+  const std::string text = ReadFile(a.feedrates);
+  // A sublayer print (strata.json, thickness.csv) has no command sequence to run through the
+  // nozzle: its print.png is already its simulation (docs/sublayer.md).
+  const bool strata_json = text.find("\"thickness_file\"") != std::string::npos;
+  if (strata_json || text.rfind("row,col,stratum", 0) == 0)
+    throw Error(fmt::format(
+        "{}: this is a sublayer plan ({}), not feed rates; simulate runs a command sequence "
+        "through the nozzle, while a sublayer print has one constant mix per stratum and its "
+        "appearance is the print.png that `fusedep print --controller sublayer` wrote",
+        a.feedrates, strata_json ? "strata.json" : "thickness.csv"));
+  const FeedRates rates = ParseFeedRates(text, a.feedrates);
   if (rates.materials != materials.Names())
     throw Error(fmt::format("{}: columns {} do not match the materials of {} ({})", a.feedrates,
                             fmt::join(rates.materials, ","), materials.source,

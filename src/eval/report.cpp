@@ -182,10 +182,12 @@ nlohmann::json ResultsJson(const EvalReport& report) {
     im["width"] = image.width;
     im["height"] = image.height;
     nlohmann::json results = nlohmann::json::object();
-    for (const ControllerRun& r : image.runs)
+    for (const ControllerRun& r : image.runs) {
       results[r.controller] = {{"psnr", Number(r.scores.psnr)}, {"ssim", Number(r.scores.ssim)},
                                {"de76", Number(r.scores.de76)}, {"de2000", Number(r.scores.de2000)},
                                {"seconds", r.seconds},          {"plan_seconds", r.plan_seconds}};
+      if (!r.details.is_null()) results[r.controller]["details"] = r.details;
+    }
     im["results"] = results;
     nlohmann::json failures = nlohmann::json::object();
     for (const Skipped& f : image.failures) failures[f.name] = f.reason;

@@ -49,6 +49,9 @@ struct ControllerRun {
   Scores scores;
   double seconds = 0;       // the controller's stage: plan, simulate and score
   double plan_seconds = 0;  // planning alone
+  // What a controller reports beyond the scores (the sublayer plan's costs and CMY gamut
+  // mapping); written under "details" in results.json when not null.
+  nlohmann::json details;
 };
 
 // A file or controller that was asked for and left out, and why.

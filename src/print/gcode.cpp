@@ -86,8 +86,8 @@ std::vector<std::int64_t> RoundMix(const std::vector<double>& mix, int decimals)
   return units;
 }
 
-void Validate(const Path& path, const Mixtures& commands, const std::vector<std::string>& names,
-              GcodeFlavor flavor) {
+// The material names: one per channel, printable, within the flavour's channel limit.
+void ValidateNames(const std::vector<std::string>& names, GcodeFlavor flavor) {
   const std::size_t n = names.size();
   if (n == 0) throw Error("G-code: no material names given (one per feed-rate column)");
   for (std::size_t i = 0; i < n; ++i) {
@@ -100,6 +100,25 @@ void Validate(const Path& path, const Mixtures& commands, const std::vector<std:
         "G-code: {} materials, but a Marlin mixing extruder has at most {} channels (A B C D H "
         "I); use the rrf flavour or fewer materials",
         n, kMaxMarlinChannels));
+}
+
+// Consecutive pixels of the path must be 4-neighbours (each step is one straight pitch).
+void ValidateNeighbours(const Path& path) {
+  for (std::int64_t t = 1; t < path.steps(); ++t) {
+    const int jump =
+        std::abs(path.RowAt(t) - path.RowAt(t - 1)) + std::abs(path.ColAt(t) - path.ColAt(t - 1));
+    if (jump != 1)
+      throw Error(
+          fmt::format("G-code: the {} path jumps between steps {} and {}; the writer "
+                      "needs consecutive pixels to be neighbours",
+                      path.name(), t - 1, t));
+  }
+}
+
+void Validate(const Path& path, const Mixtures& commands, const std::vector<std::string>& names,
+              GcodeFlavor flavor) {
+  ValidateNames(names, flavor);
+  const std::size_t n = names.size();
   if (commands.materials != static_cast<int>(n))
     throw Error(
         fmt::format("G-code: feed-rate commands have {} columns but {} material names "
@@ -136,15 +155,7 @@ void Validate(const Path& path, const Mixtures& commands, const std::vector<std:
                       t, path.RowAt(static_cast<std::int64_t>(t)),
                       path.ColAt(static_cast<std::int64_t>(t)), sum));
   }
-  for (std::int64_t t = 1; t < path.steps(); ++t) {
-    const int jump =
-        std::abs(path.RowAt(t) - path.RowAt(t - 1)) + std::abs(path.ColAt(t) - path.ColAt(t - 1));
-    if (jump != 1)
-      throw Error(
-          fmt::format("G-code: the {} path jumps between steps {} and {}; the writer "
-                      "needs consecutive pixels to be neighbours",
-                      path.name(), t - 1, t));
-  }
+  ValidateNeighbours(path);
 }
 
 // Direction (dcol, drow) of the move that ends at step t.
@@ -235,6 +246,46 @@ class Writer {
     }
   }
 
+  // Header comments naming the material of each channel, in the flavour's terms.
+  void ChannelComments(const std::vector<std::string>& names) {
+    if (flavor_ == GcodeFlavor::kMarlin) {
+      Line(fmt::format(
+          "; flavour: marlin (mixing extruder, mix via {}{})", MarlinMixingName(p_.marlin_mixing),
+          p_.marlin_mixing == MarlinMixing::kM163 ? " + M164" : ", needs DIRECT_MIXING_IN_G1"));
+      for (std::size_t i = 0; i < names.size(); ++i)
+        Line(fmt::format("; channel {} (mixing stepper {}): {}", kMarlinLetters[i], i + 1,
+                         names[i]));
+    } else {
+      Line(fmt::format("; flavour: rrf (mixing tool T{}, M567 ratios in drive order)",
+                       p_.rrf_tool));
+      for (std::size_t i = 0; i < names.size(); ++i)
+        Line(fmt::format("; ratio {} (drive {} of tool {}): {}", i + 1, i + 1, p_.rrf_tool,
+                         names[i]));
+    }
+  }
+
+  // The printer's start code, then millimetres, absolute positions, relative extrusion (and the
+  // mixing tool for RepRapFirmware).
+  void StartBlock() {
+    Line("; --- start_gcode ---");
+    Block(p_.start_gcode.For(flavor_));
+    Line("; --- image ---");
+    Line("G21 ; millimetres");
+    Line("G90 ; absolute positions");
+    Line("M83 ; relative extrusion");
+    if (flavor_ == GcodeFlavor::kRrf) Line(fmt::format("T{} ; the mixing tool", p_.rrf_tool));
+  }
+
+  // A travel lifted above the layer (travel_lift over origin z) to (x, y), down to z, and the
+  // printing feed rate.
+  void TravelTo(double x, double y, double z) {
+    const std::string travel_f = FormatCoord(p_.travel_speed * 60.0);
+    Line(fmt::format("G0 Z{} F{}", FormatCoord(p_.origin[2] + p_.travel_lift), travel_f));
+    Line(fmt::format("G0 X{} Y{} F{}", FormatCoord(x), FormatCoord(y), travel_f));
+    Line(fmt::format("G0 Z{} F{}", FormatCoord(z), travel_f));
+    Line(fmt::format("G1 F{}", FormatCoord(p_.print_speed * 60.0)));
+  }
+
   std::string& out() { return out_; }
 
  private:
@@ -302,21 +353,7 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
   // Header.
   w.Line(fmt::format("; fusedep {}: one layer of a mixing-printer image", kVersion));
   if (!printer.name.empty()) w.Line("; printer: " + printer.name);
-  if (flavor == GcodeFlavor::kMarlin) {
-    w.Line(fmt::format(
-        "; flavour: marlin (mixing extruder, mix via {}{})",
-        MarlinMixingName(printer.marlin_mixing),
-        printer.marlin_mixing == MarlinMixing::kM163 ? " + M164" : ", needs DIRECT_MIXING_IN_G1"));
-    for (std::size_t i = 0; i < n; ++i)
-      w.Line(fmt::format("; channel {} (mixing stepper {}): {}", kMarlinLetters[i], i + 1,
-                         material_names[i]));
-  } else {
-    w.Line(fmt::format("; flavour: rrf (mixing tool T{}, M567 ratios in drive order)",
-                       printer.rrf_tool));
-    for (std::size_t i = 0; i < n; ++i)
-      w.Line(fmt::format("; ratio {} (drive {} of tool {}): {}", i + 1, i + 1, printer.rrf_tool,
-                         material_names[i]));
-  }
+  w.ChannelComments(material_names);
   w.Line(fmt::format("; image: {} x {} px, {} path, {} steps", path.width(), path.height(),
                      path.name(), path.steps()));
   w.Line(fmt::format("; pixel pitch {} mm, line width {} mm, layer height {} mm, filament {} mm",
@@ -335,18 +372,8 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
     w.Line(fmt::format("; filament {}: {:.4f} mm", material_names[i], per_material[i]));
 
   // Start code, modes, travel to the start point.
-  w.Line("; --- start_gcode ---");
-  w.Block(printer.start_gcode.For(flavor));
-  w.Line("; --- image ---");
-  w.Line("G21 ; millimetres");
-  w.Line("G90 ; absolute positions");
-  w.Line("M83 ; relative extrusion");
-  if (flavor == GcodeFlavor::kRrf) w.Line(fmt::format("T{} ; the mixing tool", printer.rrf_tool));
-  const std::string travel_f = FormatCoord(printer.travel_speed * 60.0);
-  w.Line(fmt::format("G0 Z{} F{}", FormatCoord(printer.origin[2] + printer.travel_lift), travel_f));
-  w.Line(fmt::format("G0 X{} Y{} F{}", FormatCoord(start_x), FormatCoord(start_y), travel_f));
-  w.Line(fmt::format("G0 Z{} F{}", FormatCoord(printer.origin[2]), travel_f));
-  w.Line(fmt::format("G1 F{}", FormatCoord(printer.print_speed * 60.0)));
+  w.StartBlock();
+  w.TravelTo(start_x, start_y, printer.origin[2]);
 
   const bool mix_on_g1 =
       flavor == GcodeFlavor::kMarlin && printer.marlin_mixing == MarlinMixing::kG1;
@@ -363,6 +390,144 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
     w.Line(line);
   }
 
+  w.Line("; --- end_gcode ---");
+  w.Block(printer.end_gcode.For(flavor));
+  return std::move(w.out());
+}
+
+std::string WriteStrataGcode(const PrinterDescription& printer, const Path& path,
+                             const Mixtures& strata, std::span<const double> thickness,
+                             const std::vector<std::string>& material_names, GcodeFlavor flavor,
+                             int purge_steps) {
+  ValidateNames(material_names, flavor);
+  ValidateNeighbours(path);
+  const std::size_t n = material_names.size();
+  const std::size_t k_count = strata.rows();
+  if (strata.materials != static_cast<int>(n) || k_count == 0)
+    throw Error(fmt::format("G-code: {} strata of {} materials for {} material names", k_count,
+                            strata.materials, n));
+  for (std::size_t k = 0; k < k_count; ++k) {
+    double sum = 0;
+    for (double v : strata.row(k)) {
+      if (!std::isfinite(v) || v < -kNegativeSlack)
+        throw Error(fmt::format("G-code: stratum {} has a mix fraction {} (must be >= 0)", k + 1, v));
+      sum += v;
+    }
+    if (std::abs(sum - 1.0) > kSumSlack)
+      throw Error(fmt::format("G-code: stratum {} mix sums to {}, not 1", k + 1, sum));
+  }
+  const auto pixels = static_cast<std::size_t>(path.width()) * path.height();
+  if (thickness.size() != pixels * k_count)
+    throw Error(fmt::format("G-code: {} thickness values for {} px and {} strata",
+                            thickness.size(), pixels, k_count));
+  for (std::size_t p = 0; p < pixels; ++p) {
+    double sum = 0;
+    for (std::size_t k = 0; k < k_count; ++k) {
+      const double v = thickness[p * k_count + k];
+      if (!std::isfinite(v) || v < -kNegativeSlack)
+        throw Error(fmt::format("G-code: pixel {} has a stratum thickness {} (must be >= 0)", p, v));
+      sum += v;
+    }
+    if (std::abs(sum - 1.0) > kSumSlack)
+      throw Error(fmt::format("G-code: the strata thicknesses of pixel {} sum to {}, not 1", p, sum));
+  }
+  if (purge_steps < 0) throw Error(fmt::format("G-code: purge length {} < 0", purge_steps));
+
+  const double pitch = printer.pixel_pitch;
+  const double height = printer.layer_height;
+  const double z_bottom = printer.origin[2] - height;
+  const double e_full = printer.FilamentPerStep();  // a bead of the full layer height
+  const double e_scale = static_cast<double>(Pow10(kEDecimals));
+  Writer w(printer, path, flavor);
+  const auto [dx, dy_row] = Direction(path, 0);
+  const double start_x = w.X(path.ColAt(0)) - dx * pitch;
+  const double start_y = w.Y(path.RowAt(0)) + dy_row * pitch;  // rows grow towards -y
+  CheckBed(printer, start_x, start_y, "start point");
+  for (std::int64_t t = 0; t < path.steps(); ++t)
+    CheckBed(printer, w.X(path.ColAt(t)), w.Y(path.RowAt(t)), "move end");
+  // Purge line before stratum k (k >= 1): along +x below the image, two line widths apart.
+  auto purge_y = [&](std::size_t k) {
+    return printer.origin[1] - 2.0 * static_cast<double>(k) * printer.line_width;
+  };
+  if (k_count > 1 && purge_steps > 0) {
+    CheckBed(printer, printer.origin[0], purge_y(k_count - 1), "purge line");
+    CheckBed(printer, printer.origin[0] + purge_steps * pitch, purge_y(k_count - 1), "purge line");
+  }
+
+  std::vector<std::vector<std::int64_t>> mixes(k_count);
+  for (std::size_t k = 0; k < k_count; ++k) {
+    const auto row = strata.row(k);
+    std::vector<double> mix(row.begin(), row.end());
+    for (double& v : mix) v = std::max(v, 0.0);
+    mixes[k] = RoundMix(mix, printer.mix_decimals);
+  }
+  const std::int64_t purge_e = std::llround(purge_steps * e_full * e_scale);
+  const double length = static_cast<double>(path.steps()) * pitch;
+  const double volume = length * printer.line_width * height;
+
+  w.Line(fmt::format("; fusedep {}: one layer of a mixing-printer image in {} strata", kVersion,
+                     k_count));
+  if (!printer.name.empty()) w.Line("; printer: " + printer.name);
+  w.ChannelComments(material_names);
+  w.Line(fmt::format("; image: {} x {} px, {} path, {} steps per stratum", path.width(),
+                     path.height(), path.name(), path.steps()));
+  w.Line(fmt::format("; pixel pitch {} mm, line width {} mm, layer height {} mm, filament {} mm",
+                     pitch, printer.line_width, height, printer.filament_diameter));
+  w.Line(fmt::format("; origin (bottom-left pixel centre) X{} Y{} Z{}; image row 0 at the back",
+                     FormatCoord(printer.origin[0]), FormatCoord(printer.origin[1]),
+                     FormatCoord(printer.origin[2])));
+  w.Line(
+      "; sublayer (Song et al. 2019): one pass per stratum with one constant mix; each move's Z "
+      "is the top of the strata printed so far at its pixel and its E lays down that stratum's "
+      "thickness there (thickness x line width x pitch / filament area)");
+  w.Line(fmt::format(
+      "; totals: {} passes ({} mm each), volume {:.3f} mm^3, {} purge{} of {} steps, print time "
+      "about {:.1f} s ({} x one pass)",
+      k_count, FormatCoord(length), volume, k_count - 1, k_count == 2 ? "" : "s", purge_steps,
+      static_cast<double>(k_count) * length / printer.print_speed, k_count));
+  for (std::size_t k = 0; k < k_count; ++k) {
+    std::string mix;
+    for (std::size_t i = 0; i < n; ++i)
+      mix += fmt::format("{}{} {}", i ? ", " : "", material_names[i],
+                         FormatUnits(mixes[k][i], printer.mix_decimals));
+    w.Line(fmt::format("; stratum {}: {}", k + 1, mix));
+  }
+  w.StartBlock();
+
+  const bool mix_on_g1 =
+      flavor == GcodeFlavor::kMarlin && printer.marlin_mixing == MarlinMixing::kG1;
+  std::vector<double> below(pixels, 0.0);  // fraction of the layer printed under each pixel
+  for (std::size_t k = 0; k < k_count; ++k) {
+    const std::string g1_mix = mix_on_g1 ? w.Mix(mixes[k]) : "";
+    if (k > 0) {
+      // The purge the stratified method needs between strata (the paper's first drawback).
+      w.Line(fmt::format("; --- purge {}: flush the chamber to stratum {}'s mix ---", k, k + 1));
+      w.TravelTo(printer.origin[0], purge_y(k), printer.origin[2]);
+      if (!mix_on_g1) w.SetMix(mixes[k]);
+      w.Line(fmt::format("G1 X{} Y{} E{}{}", FormatCoord(printer.origin[0] + purge_steps * pitch),
+                         FormatCoord(purge_y(k)), FormatUnits(purge_e, kEDecimals), g1_mix));
+    }
+    w.Line(fmt::format("; --- stratum {} of {} ---", k + 1, k_count));
+    const std::size_t p0 = static_cast<std::size_t>(path.PixelAt(0));
+    w.TravelTo(start_x, start_y,
+               z_bottom + height * (below[p0] + std::max(thickness[p0 * k_count + k], 0.0)));
+    if (k == 0 && !mix_on_g1) w.SetMix(mixes[k]);
+    // Printed E per move: differences of the rounded running total of this pass.
+    double total = 0;
+    std::int64_t printed = 0;
+    for (std::int64_t t = 0; t < path.steps(); ++t) {
+      const auto p = static_cast<std::size_t>(path.PixelAt(t));
+      const double h = std::max(thickness[p * k_count + k], 0.0);
+      below[p] += h;
+      total += h * e_full;
+      const std::int64_t target = std::llround(total * e_scale);
+      w.Line(fmt::format("G1 X{} Y{} Z{} E{}{}", FormatCoord(w.X(path.ColAt(t))),
+                         FormatCoord(w.Y(path.RowAt(t))),
+                         FormatCoord(z_bottom + height * std::min(below[p], 1.0)),
+                         FormatUnits(target - printed, kEDecimals), g1_mix));
+      printed = target;
+    }
+  }
   w.Line("; --- end_gcode ---");
   w.Block(printer.end_gcode.For(flavor));
   return std::move(w.out());

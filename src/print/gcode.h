@@ -41,6 +41,7 @@
 // all factors; otherwise the mix is re-sent only when its printed value changes between moves.
 // Lines stay short (Marlin's default command buffer is 96 characters): F is set on its own line.
 #pragma once
+#include <span>
 #include <string>
 #include <vector>
 
@@ -63,5 +64,22 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
 std::string WriteGcode(const PrinterDescription& printer, const Path& path,
                        const Mixtures& commands, const std::vector<std::string>& material_names,
                        GcodeFlavor flavor);
+
+// One layer printed as K strata of constant mix (the sublayer controller, control/sublayer.h):
+// `strata` holds K mixes (rows on the simplex, one column per material) and `thickness` each
+// pixel's K stratum thicknesses as fractions of the layer height (raster order, pixels x K, each
+// row >= 0 and summing to 1). The layer spans Z from origin_z - layer_height to origin_z.
+// Stratum k is one pass over the path with its mix set once (on every G1 in Marlin's "g1"
+// mode); the move of step t ends at its pixel's centre at Z = the top of strata 1..k there, and
+// extrudes E = h_k * layer_height * line_width * pitch / filament area (printed as differences
+// of the pass's rounded running total). Before strata 2..K the chamber is purged: a lifted
+// travel, the new mix, and a purge line of `purge_steps` pitches at full layer height along +x
+// from origin x; purge j (before stratum j + 1) lies 2 j line widths below the centre of the
+// image's bottom row. Zero-thickness moves are kept (Z at the surface, E 0). Throws Error as WriteGcode does, and for strata or thicknesses that are not
+// as stated, a negative purge length, or a move or purge line off the bed.
+std::string WriteStrataGcode(const PrinterDescription& printer, const Path& path,
+                             const Mixtures& strata, std::span<const double> thickness,
+                             const std::vector<std::string>& material_names, GcodeFlavor flavor,
+                             int purge_steps);
 
 }  // namespace fusedep

@@ -1,0 +1,426 @@
+// The stratified baseline of Song et al. 2019: linear colour model, minimum enclosing triangle in
+// mixture space, barycentric thicknesses, and the appearance of the strata.
+#include "control/sublayer.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <numeric>
+#include <string>
+
+#include "util/error.h"
+
+namespace fusedep {
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+// Grid of side directions added to the hull's own in the triangle search (degrees apart).
+constexpr int kGridDirections = 180;
+// At most this many hull edge directions join the search (a subsample beyond it); the local
+// refinement recovers what the subsample misses.
+constexpr int kMaxHullDirections = 240;
+// A triangle vertex may lie this far outside the mixture simplex (then clamped onto it).
+constexpr double kSimplexSlack = 1e-12;
+// Hulls of less area than this (the simplex has 0.5) count as collinear: two strata.
+constexpr double kDegenerateArea = 1e-12;
+
+using Point = SimplexPoint;
+
+double Cross(const Point& o, const Point& a, const Point& b) {
+  return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+}
+
+double Dot(const color::Vec3<double>& a, const color::Vec3<double>& b) {
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+color::Vec3<double> Sub(const color::Vec3<double>& a, const color::Vec3<double>& b) {
+  return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+}
+
+bool InSimplex(const Point& p) {
+  return p[0] >= -kSimplexSlack && p[1] >= -kSimplexSlack && p[0] + p[1] <= 1 + kSimplexSlack;
+}
+
+// Supporting-line geometry over a convex hull: the line with outward normal at angle theta is
+// {x : n(theta) . x = Support(theta)}, and every point lies on its inner side.
+class Supports {
+ public:
+  explicit Supports(const std::vector<Point>& hull) : hull_(hull) {}
+
+  double Support(double theta) const {
+    const double c = std::cos(theta), s = std::sin(theta);
+    double h = -std::numeric_limits<double>::infinity();
+    for (const Point& v : hull_) h = std::max(h, c * v[0] + s * v[1]);
+    return h;
+  }
+
+  // The vertex where the supporting lines (cos, sin, support) i and j meet; false when they are
+  // parallel or the vertex leaves the simplex.
+  static bool Vertex(double ci, double si, double hi, double cj, double sj, double hj, Point* v) {
+    const double det = ci * sj - si * cj;  // sin(theta_j - theta_i)
+    if (std::abs(det) < 1e-15) return false;
+    *v = {(hi * sj - hj * si) / det, (ci * hj - cj * hi) / det};
+    return InSimplex(*v);
+  }
+
+  // The triangle bounded by the supporting lines at angles a < b < c (each gap below pi, so
+  // the normals positively span the plane and the triangle is bounded); its area, or +infinity
+  // when a vertex leaves the simplex.
+  static double Area(const double c[3], const double s[3], const double h[3],
+                     std::array<Point, 3>* out) {
+    std::array<Point, 3> v;
+    for (int i = 0; i < 3; ++i) {
+      const int j = (i + 1) % 3;
+      if (!Vertex(c[i], s[i], h[i], c[j], s[j], h[j], &v[i]))
+        return std::numeric_limits<double>::infinity();
+    }
+    if (out) *out = v;
+    return 0.5 * std::abs(Cross(v[0], v[1], v[2]));
+  }
+
+  // Area for angles in any order, after checking that they bound a triangle.
+  double Evaluate(std::array<double, 3> theta, std::array<Point, 3>* out = nullptr) const {
+    for (double& t : theta) t = std::fmod(std::fmod(t, 2 * kPi) + 2 * kPi, 2 * kPi);
+    std::sort(theta.begin(), theta.end());
+    if (theta[1] - theta[0] >= kPi || theta[2] - theta[1] >= kPi || theta[2] - theta[0] <= kPi)
+      return std::numeric_limits<double>::infinity();
+    double c[3], s[3], h[3];
+    for (int i = 0; i < 3; ++i) {
+      c[i] = std::cos(theta[i]);
+      s[i] = std::sin(theta[i]);
+      h[i] = Support(theta[i]);
+    }
+    return Area(c, s, h, out);
+  }
+
+ private:
+  const std::vector<Point>& hull_;
+};
+
+}  // namespace
+
+Materials SublayerMaterials(const Materials& all) {
+  std::vector<std::string> names(kSublayerPrimaries.begin(), kSublayerPrimaries.end());
+  std::vector<std::string> missing;
+  for (const std::string& n : names)
+    if (all.IndexOf(n) < 0) missing.push_back(n);
+  if (!missing.empty())
+    throw Error(fmt::format(
+        "{}: the sublayer controller prints with cyan, magenta and yellow only (Song et al. "
+        "2019 restrict their method to CMY), but this materials file has no {} (it has {}); "
+        "give a file with materials named cyan, magenta and yellow",
+        all.source, fmt::join(missing, ", "), fmt::join(all.Names(), ", ")));
+  return SubsetMaterials(all, names);
+}
+
+LinearMixing::LinearMixing(const std::array<color::Vec3<double>, 3>& primaries) : p_(primaries) {}
+
+LinearMixing::LinearMixing(const KubelkaMunk& km) {
+  if (km.materials() != 3)
+    throw Error(fmt::format("the linear colour model takes three primaries, not {}",
+                            km.materials()));
+  for (int i = 0; i < 3; ++i) {
+    double pure[3] = {0, 0, 0};
+    pure[i] = 1;
+    p_[i] = km.Reflectance(pure);
+  }
+}
+
+int PurgeSteps(const NozzleParams& nozzle, double residual) {
+  if (!(residual > 0 && residual < 1))
+    throw Error(fmt::format("purge residual {} is not in (0, 1)", residual));
+  const double renewals =
+      nozzle.xi >= 1 ? 1.0 : std::ceil(std::log(residual) / std::log(1 - nozzle.xi));
+  return nozzle.delay + static_cast<int>(renewals);
+}
+
+color::Vec3<double> LinearMixing::Color(const double* w) const {
+  color::Vec3<double> c{};
+  for (int i = 0; i < 3; ++i)
+    for (int ch = 0; ch < 3; ++ch) c[ch] += w[i] * p_[i][ch];
+  return c;
+}
+
+void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
+  // The problem is convex: the unconstrained optimum on the plane of the triangle when it lies
+  // inside, else the best point of the three edges (which include the vertices).
+  const color::Vec3<double> d1 = Sub(p_[1], p_[0]), d2 = Sub(p_[2], p_[0]), r = Sub(t, p_[0]);
+  const double a11 = Dot(d1, d1), a12 = Dot(d1, d2), a22 = Dot(d2, d2);
+  const double det = a11 * a22 - a12 * a12;
+  if (det > 1e-18 * a11 * a22) {
+    const double b1 = Dot(d1, r), b2 = Dot(d2, r);
+    const double a = (a22 * b1 - a12 * b2) / det, b = (a11 * b2 - a12 * b1) / det;
+    if (a >= 0 && b >= 0 && a + b <= 1) {
+      w[0] = 1 - a - b;
+      w[1] = a;
+      w[2] = b;
+      return;
+    }
+  }
+  double best = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 3; ++i) {
+    const int j = (i + 1) % 3;
+    const color::Vec3<double> e = Sub(p_[j], p_[i]), q = Sub(t, p_[i]);
+    const double len = Dot(e, e);
+    const double s = len > 0 ? std::clamp(Dot(q, e) / len, 0.0, 1.0) : 0.0;
+    const color::Vec3<double> miss = {q[0] - s * e[0], q[1] - s * e[1], q[2] - s * e[2]};
+    const double err = Dot(miss, miss);
+    if (err < best) {
+      best = err;
+      w[0] = w[1] = w[2] = 0;
+      w[i] = 1 - s;
+      w[j] = s;
+    }
+  }
+}
+
+std::vector<Point> ConvexHull(std::span<const Point> points) {
+  std::vector<Point> p(points.begin(), points.end());
+  std::sort(p.begin(), p.end());
+  p.erase(std::unique(p.begin(), p.end()), p.end());
+  if (p.size() < 3) return p;
+  std::vector<Point> hull(2 * p.size());
+  std::size_t k = 0;
+  for (const Point& q : p) {  // lower hull
+    while (k >= 2 && Cross(hull[k - 2], hull[k - 1], q) <= 0) --k;
+    hull[k++] = q;
+  }
+  for (std::size_t i = p.size() - 1, lower = k + 1; i-- > 0;) {  // upper hull
+    while (k >= lower && Cross(hull[k - 2], hull[k - 1], p[i]) <= 0) --k;
+    hull[k++] = p[i];
+  }
+  hull.resize(k - 1);  // the last point is the first
+  return hull;
+}
+
+std::array<Point, 3> MinimumEnclosingTriangle(std::span<const Point> points, int* hull_vertices) {
+  const std::vector<Point> hull = ConvexHull(points);
+  if (hull_vertices) *hull_vertices = static_cast<int>(hull.size());
+  double area = 0;
+  for (std::size_t i = 2; i < hull.size(); ++i) area += 0.5 * Cross(hull[0], hull[i - 1], hull[i]);
+  if (hull.size() < 3 || area <= 0)
+    throw Error("minimum enclosing triangle: the points are collinear (no hull of positive area)");
+  const Supports supports(hull);
+
+  // Candidate side directions (outward normals): every hull edge's (each is the flush side of
+  // some locally smallest triangle), the simplex's three sides (so the triangle with sides
+  // parallel to the simplex's, which always fits inside it, is a candidate) and a grid.
+  std::vector<double> theta;
+  const std::size_t step = (hull.size() + kMaxHullDirections - 1) / kMaxHullDirections;
+  for (std::size_t i = 0; i < hull.size(); i += step) {
+    const Point& a = hull[i];
+    const Point& b = hull[(i + 1) % hull.size()];
+    theta.push_back(std::atan2(-(b[0] - a[0]), b[1] - a[1]));  // (dy, -dx): outward for CCW
+  }
+  for (double t : {kPi, -kPi / 2, kPi / 4}) theta.push_back(t);  // x >= 0, y >= 0, x + y <= 1
+  for (int k = 0; k < kGridDirections; ++k) theta.push_back(2 * kPi * k / kGridDirections);
+  for (double& t : theta) t = std::fmod(t + 2 * kPi, 2 * kPi);
+  std::sort(theta.begin(), theta.end());
+  theta.erase(std::unique(theta.begin(), theta.end(),
+                          [](double a, double b) { return b - a < 1e-12; }),
+              theta.end());
+  const std::size_t n = theta.size();
+  std::vector<double> cs(n), sn(n), support(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    cs[i] = std::cos(theta[i]);
+    sn[i] = std::sin(theta[i]);
+    support[i] = supports.Support(theta[i]);
+  }
+
+  double best = std::numeric_limits<double>::infinity();
+  std::array<double, 3> best_theta{};
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t j = i + 1; j < n && theta[j] - theta[i] < kPi; ++j) {
+      Point vij;  // shared by every k: a pair whose vertex leaves the simplex is skipped
+      if (!Supports::Vertex(cs[i], sn[i], support[i], cs[j], sn[j], support[j], &vij)) continue;
+      for (std::size_t k = j + 1; k < n && theta[k] - theta[j] < kPi; ++k) {
+        if (theta[k] - theta[i] <= kPi) continue;
+        Point vjk, vki;
+        if (!Supports::Vertex(cs[j], sn[j], support[j], cs[k], sn[k], support[k], &vjk) ||
+            !Supports::Vertex(cs[k], sn[k], support[k], cs[i], sn[i], support[i], &vki))
+          continue;
+        const double a = 0.5 * std::abs(Cross(vij, vjk, vki));
+        if (a < best) {
+          best = a;
+          best_theta = {theta[i], theta[j], theta[k]};
+        }
+      }
+    }
+  }
+  // The simplex-parallel triangle is always feasible, so `best` is finite here.
+
+  // Local refinement: move one angle at a time while the area falls, halving the step.
+  for (double delta = 2 * kPi / kGridDirections; delta > 1e-10;) {
+    bool improved = false;
+    for (int i = 0; i < 3; ++i) {
+      for (double sign : {-1.0, 1.0}) {
+        std::array<double, 3> trial = best_theta;
+        trial[i] += sign * delta;
+        const double a = supports.Evaluate(trial);
+        if (a < best * (1 - 1e-15)) {
+          best = a;
+          best_theta = trial;
+          improved = true;
+        }
+      }
+    }
+    if (!improved) delta /= 2;
+  }
+  std::array<Point, 3> v;
+  supports.Evaluate(best_theta, &v);
+  for (Point& p : v) {  // onto the simplex (moves a vertex by at most kSimplexSlack)
+    p[0] = std::max(p[0], 0.0);
+    p[1] = std::max(p[1], 0.0);
+    const double sum = p[0] + p[1];
+    if (sum > 1) {
+      p[0] /= sum;
+      p[1] /= sum;
+    }
+  }
+  return v;
+}
+
+SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int height,
+                           const LinearMixing& model) {
+  if (width <= 0 || height <= 0)
+    throw Error(fmt::format("sublayer plan: empty layer ({} x {} px)", width, height));
+  SublayerPlan plan;
+  plan.width = width;
+  plan.height = height;
+  const std::size_t pixels = plan.pixels();
+  if (target_linear.size() != pixels * 3)
+    throw Error(fmt::format("sublayer plan: {} target values for {} x {} px (need {})",
+                            target_linear.size(), width, height, pixels * 3));
+  for (std::size_t i = 0; i < target_linear.size(); ++i)
+    if (!std::isfinite(target_linear[i]))
+      throw Error(fmt::format("sublayer plan: non-finite target colour at pixel {}", i / 3));
+
+  // Step 2: the mixtures the linear model says make each target.
+  plan.linear_mixtures = Mixtures(pixels, 3);
+  std::vector<Point> points(pixels);
+  for (std::size_t p = 0; p < pixels; ++p) {
+    double* w = plan.linear_mixtures.row(p).data();
+    model.Invert({target_linear[3 * p], target_linear[3 * p + 1], target_linear[3 * p + 2]}, w);
+    points[p] = {w[1], w[2]};
+  }
+
+  // Step 3: the smallest simplex containing them: a triangle, or a segment or a point.
+  const std::vector<Point> hull = ConvexHull(points);
+  double hull_area = 0;
+  for (std::size_t i = 2; i < hull.size(); ++i)
+    hull_area += 0.5 * Cross(hull[0], hull[i - 1], hull[i]);
+  std::vector<Point> vertices;
+  if (hull.size() >= 3 && hull_area > kDegenerateArea) {
+    const auto tri = MinimumEnclosingTriangle(points, &plan.hull_vertices);
+    vertices.assign(tri.begin(), tri.end());
+  } else if (hull.size() >= 2) {  // collinear: the hull's two farthest points
+    std::size_t a = 0, b = 1;
+    double far = -1;
+    for (std::size_t i = 0; i < hull.size(); ++i)
+      for (std::size_t j = i + 1; j < hull.size(); ++j) {
+        const double d = std::hypot(hull[i][0] - hull[j][0], hull[i][1] - hull[j][1]);
+        if (d > far) {
+          far = d;
+          a = i;
+          b = j;
+        }
+      }
+    vertices = {hull[a], hull[b]};
+  } else {
+    vertices = {hull[0]};
+  }
+  const std::size_t k = vertices.size();
+
+  // Step 4: barycentric coordinates, clamped at round-off and renormalised.
+  plan.thickness.assign(pixels * k, 0.0);
+  for (std::size_t p = 0; p < pixels; ++p) {
+    double* h = plan.thickness.data() + p * k;
+    const Point& q = points[p];
+    if (k == 1) {
+      h[0] = 1;
+    } else if (k == 2) {
+      const Point& a = vertices[0];
+      const Point& b = vertices[1];
+      const double dx = b[0] - a[0], dy = b[1] - a[1];
+      const double s = std::clamp(((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / (dx * dx + dy * dy),
+                                  0.0, 1.0);
+      h[0] = 1 - s;
+      h[1] = s;
+    } else {
+      const Point &a = vertices[0], &b = vertices[1], &c = vertices[2];
+      const double d = Cross(a, b, c);
+      h[1] = Cross(a, q, c) / d;
+      h[2] = Cross(a, b, q) / d;
+      h[0] = 1 - h[1] - h[2];
+      double sum = 0;
+      for (std::size_t i = 0; i < 3; ++i) sum += (h[i] = std::max(h[i], 0.0));
+      for (std::size_t i = 0; i < 3; ++i) h[i] /= sum;
+    }
+  }
+
+  // The strata mixtures, printed darkest first (by the linear model's luminance): the order does
+  // not change the appearance model, which averages the strata (docs/sublayer.md).
+  std::vector<std::array<double, 3>> mix(k);
+  for (std::size_t i = 0; i < k; ++i)
+    mix[i] = {1 - vertices[i][0] - vertices[i][1], vertices[i][0], vertices[i][1]};
+  auto luminance = [&](const std::array<double, 3>& w) {
+    const color::Vec3<double> c = model.Color(w.data());
+    return color::kLinearSrgbToXyz[1][0] * c[0] + color::kLinearSrgbToXyz[1][1] * c[1] +
+           color::kLinearSrgbToXyz[1][2] * c[2];
+  };
+  std::vector<std::size_t> order(k);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
+    return luminance(mix[x]) < luminance(mix[y]);
+  });
+  plan.strata = Mixtures(k, 3);
+  for (std::size_t i = 0; i < k; ++i)
+    for (int m = 0; m < 3; ++m) plan.strata.row(i)[m] = std::max(mix[order[i]][m], 0.0);
+  std::vector<double> reordered(plan.thickness.size());
+  for (std::size_t p = 0; p < pixels; ++p)
+    for (std::size_t i = 0; i < k; ++i) reordered[p * k + i] = plan.thickness[p * k + order[i]];
+  plan.thickness = std::move(reordered);
+  return plan;
+}
+
+std::vector<double> StrataColors(const SublayerPlan& plan, const KubelkaMunk& km) {
+  if (km.materials() != 3)
+    throw Error(fmt::format("sublayer strata: a {}-material model for CMY strata", km.materials()));
+  std::vector<double> out(plan.strata.rows() * 3);
+  for (std::size_t k = 0; k < plan.strata.rows(); ++k) {
+    const color::Vec3<double> c = km.Reflectance(plan.strata.row(k).data());
+    std::copy(c.begin(), c.end(), out.begin() + 3 * k);
+  }
+  return out;
+}
+
+std::vector<double> StrataColors(const SublayerPlan& plan, const LinearMixing& model) {
+  std::vector<double> out(plan.strata.rows() * 3);
+  for (std::size_t k = 0; k < plan.strata.rows(); ++k) {
+    const color::Vec3<double> c = model.Color(plan.strata.row(k).data());
+    std::copy(c.begin(), c.end(), out.begin() + 3 * k);
+  }
+  return out;
+}
+
+std::vector<double> StrataAppearance(const SublayerPlan& plan,
+                                     std::span<const double> strata_colors) {
+  const std::size_t k = plan.strata.rows();
+  if (strata_colors.size() != k * 3)
+    throw Error(fmt::format("sublayer appearance: {} colour values for {} strata",
+                            strata_colors.size(), k));
+  std::vector<double> out(plan.pixels() * 3, 0.0);
+  for (std::size_t p = 0; p < plan.pixels(); ++p)
+    for (std::size_t i = 0; i < k; ++i)
+      for (int c = 0; c < 3; ++c)
+        out[3 * p + c] += plan.thickness[p * k + i] * strata_colors[3 * i + c];
+  return out;
+}
+
+}  // namespace fusedep
