@@ -124,7 +124,19 @@ TEST(LinearMixing, InvertRecoversMixturesOnTheTriangle) {
   }
 }
 
-TEST(LinearMixing, InvertOffTheTriangleIsTheNearestPointOfIt) {
+// The best of a 1/300 grid over the simplex by `err`.
+template <class Err>
+double GridBest(const Err& err) {
+  double best = 1e9;
+  for (int a = 0; a <= 300; ++a)
+    for (int b = 0; a + b <= 300; ++b) {
+      const double m[3] = {a / 300.0, b / 300.0, (300 - a - b) / 300.0};
+      best = std::min(best, err(m));
+    }
+  return best;
+}
+
+TEST(LinearMixing, InvertOffTheTriangleIsTheNearestPointInCielab) {
   const LinearMixing model(kCmy);
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> u(0, 1);
@@ -134,20 +146,41 @@ TEST(LinearMixing, InvertOffTheTriangleIsTheNearestPointOfIt) {
     model.Invert(t, w);
     EXPECT_NEAR(w[0] + w[1] + w[2], 1, 1e-12);
     for (double v : w) EXPECT_GE(v, 0);
+    const auto lab = color::LinearToLab(t);
+    auto err = [&](const double* m) { return color::DeltaE76(color::LinearToLab(Mix(m)), lab); };
+    // Nothing on a fine grid of the simplex is nearer, and the grid comes close to it.
+    const double best = GridBest(err);
+    EXPECT_LE(err(w), best + 1e-9) << trial;
+    EXPECT_GE(err(w), best - 0.5) << trial;
+  }
+}
+
+TEST(LinearMixing, NearestInLinearRgbIsTheLeastSquaresPoint) {
+  const LinearMixing model(kCmy);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int trial = 0; trial < 20; ++trial) {
+    const color::Vec3<double> t = {u(rng), u(rng), u(rng)};
+    double w[3];
+    model.NearestInLinearRgb(t, w);
     auto err = [&](const double* m) {
       const auto c = Mix(m);
       return std::hypot(c[0] - t[0], c[1] - t[1], c[2] - t[2]);
     };
-    // Brute force over a 1/300 grid of the simplex: nothing on it is nearer.
-    double best = 1e9;
-    for (int a = 0; a <= 300; ++a)
-      for (int b = 0; a + b <= 300; ++b) {
-        const double m[3] = {a / 300.0, b / 300.0, (300 - a - b) / 300.0};
-        best = std::min(best, err(m));
-      }
+    const double best = GridBest(err);
     EXPECT_LE(err(w), best + 1e-12) << trial;
-    EXPECT_GE(err(w), best - 0.01) << trial;  // and the grid comes close to it
+    EXPECT_GE(err(w), best - 0.01) << trial;
   }
+}
+
+TEST(LinearMixing, CentralProjectionKeepsTheRayFromBlack) {
+  const LinearMixing model(kCmy);
+  const std::array<double, 3> w = {0.2, 0.3, 0.5};
+  const auto c = Mix(w.data());
+  double got[3];
+  ASSERT_TRUE(model.CentralProjection({0.6 * c[0], 0.6 * c[1], 0.6 * c[2]}, got));
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(got[i], w[i], 1e-12);
+  EXPECT_FALSE(model.CentralProjection({0, 0, 0}, got));
 }
 
 TEST(ConvexHull, SquareWithInteriorAndEdgePoints) {

@@ -176,8 +176,14 @@ PrintResult PrintImage(const PrintArgs& a) {
     r.sublayer_note = s.Details(a.nozzle)["cmy_gamut"]["note"];
     r.strata = s.plan.strata_count();
     cmy_target = s.cmy_target;
-    const std::string gcode = WriteStrataGcode(printer, path, s.plan.strata, s.plan.thickness,
-                                               cmy->Names(), flavor, PurgeSteps(a.nozzle));
+    // The G-code drives every input of the printer's materials (black and white at 0 for the
+    // CMYKW default), as the printer's mixing extruder expects one factor per input.
+    Mixtures strata(s.plan.strata.rows(), materials.size());
+    for (std::size_t k = 0; k < strata.rows(); ++k)
+      for (int i = 0; i < 3; ++i)
+        strata.row(k)[materials.IndexOf(kSublayerPrimaries[i])] = s.plan.strata.row(k)[i];
+    const std::string gcode = WriteStrataGcode(printer, path, strata, s.plan.thickness,
+                                               materials.Names(), flavor, PurgeSteps(a.nozzle));
     files = {{"strata.json", StrataJson(s, printer, a.nozzle).dump(2) + "\n"},
              {"thickness.csv", ThicknessCsv(s.plan)},
              {"print.gcode", gcode}};

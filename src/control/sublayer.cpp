@@ -7,11 +7,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <numbers>
 #include <numeric>
 #include <string>
 
+#include "color/gamut.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -28,6 +30,11 @@ constexpr int kMaxHullDirections = 240;
 constexpr double kSimplexSlack = 1e-12;
 // Hulls of less area than this (the simplex has 0.5) count as collinear: two strata.
 constexpr double kDegenerateArea = 1e-12;
+// Levenberg-Marquardt iterations per start of the linear model's inverse.
+constexpr int kInvertIterations = 40;
+// Nodes per side of the coarse grid that seeds the interior search (and a quarter of the
+// samples per edge).
+constexpr int kInvertGrid = 12;
 
 using Point = SimplexPoint;
 
@@ -147,7 +154,7 @@ color::Vec3<double> LinearMixing::Color(const double* w) const {
   return c;
 }
 
-void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
+void LinearMixing::NearestInLinearRgb(const color::Vec3<double>& t, double* w) const {
   // The problem is convex: the unconstrained optimum on the plane of the triangle when it lies
   // inside, else the best point of the three edges (which include the vertices).
   const color::Vec3<double> d1 = Sub(p_[1], p_[0]), d2 = Sub(p_[2], p_[0]), r = Sub(t, p_[0]);
@@ -177,6 +184,148 @@ void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
       w[i] = 1 - s;
       w[j] = s;
     }
+  }
+}
+
+bool LinearMixing::CentralProjection(const color::Vec3<double>& t, double* w) const {
+  // Solve P v = t (Cramer's rule), then scale v onto the plane sum = 1.
+  const auto& c0 = p_[0];
+  const auto& c1 = p_[1];
+  const auto& c2 = p_[2];
+  auto det3 = [](const color::Vec3<double>& a, const color::Vec3<double>& b,
+                 const color::Vec3<double>& c) {
+    return a[0] * (b[1] * c[2] - b[2] * c[1]) - b[0] * (a[1] * c[2] - a[2] * c[1]) +
+           c[0] * (a[1] * b[2] - a[2] * b[1]);
+  };
+  const double d = det3(c0, c1, c2);
+  if (std::abs(d) < 1e-15) return false;
+  double v[3] = {det3(t, c1, c2) / d, det3(c0, t, c2) / d, det3(c0, c1, t) / d};
+  const double sum = v[0] + v[1] + v[2];
+  if (!(sum > 1e-12)) return false;
+  for (int i = 0; i < 3; ++i) w[i] = v[i] / sum;
+  if (w[0] < 0 || w[1] < 0 || w[2] < 0) ProjectToSimplex(w, 3);
+  return true;
+}
+
+void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
+  // Minimum-DeltaE76 clipping under the linear model, as GamutMap does under Kubelka-Munk:
+  // minimise E(w) = |Lab(P w) - Lab(t)|^2 over the simplex. The minimum lies inside the
+  // triangle or on an edge, so both are searched: Levenberg-Marquardt on (a, b) = (w_1, w_2)
+  // without constraints from the central projection of t (exact when t lies on the triangle)
+  // and from the best node of a coarse grid, kept only if it ends inside; and on each edge a
+  // dense sample refined by golden-section search. The best of these wins.
+  const color::Vec3<double> target = color::LinearToLab(t);
+  auto energy = [&](const double* m) {
+    const color::Vec3<double> lab = color::LinearToLab(Color(m));
+    const double e0 = lab[0] - target[0], e1 = lab[1] - target[1], e2 = lab[2] - target[2];
+    return e0 * e0 + e1 * e1 + e2 * e2;
+  };
+  double best = std::numeric_limits<double>::infinity();
+  auto offer = [&](const double* m) {
+    const double e = energy(m);
+    if (e < best) {
+      best = e;
+      std::copy(m, m + 3, w);
+    }
+  };
+
+  // Interior.
+  double grid_best = std::numeric_limits<double>::infinity();
+  double grid_start[3] = {1.0 / 3, 1.0 / 3, 1.0 / 3};
+  for (int i = 0; i <= kInvertGrid; ++i)
+    for (int j = 0; i + j <= kInvertGrid; ++j) {
+      const double m[3] = {static_cast<double>(kInvertGrid - i - j) / kInvertGrid,
+                           static_cast<double>(i) / kInvertGrid,
+                           static_cast<double>(j) / kInvertGrid};
+      const double e = energy(m);
+      if (e < grid_best) {
+        grid_best = e;
+        std::copy(m, m + 3, grid_start);
+      }
+    }
+  double central[3];
+  const color::Vec3<double> d1 = Sub(p_[1], p_[0]), d2 = Sub(p_[2], p_[0]);
+  for (const double* start : {CentralProjection(t, central) ? central : grid_start, grid_start}) {
+    double m[3] = {start[0], start[1], start[2]};
+    double e = energy(m), mu = 1e-3;
+    for (int it = 0; it < kInvertIterations && e > 1e-28; ++it) {
+      const color::Vec3<double> rgb = Color(m);
+      const color::Vec3<double> lab = color::LinearToLab(rgb);
+      const auto jl = color::LinearToLabJacobian(rgb);
+      double a11 = 0, a12 = 0, a22 = 0, g1 = 0, g2 = 0;
+      for (int c = 0; c < 3; ++c) {
+        const double ja = jl[c][0] * d1[0] + jl[c][1] * d1[1] + jl[c][2] * d1[2];
+        const double jb = jl[c][0] * d2[0] + jl[c][1] * d2[1] + jl[c][2] * d2[2];
+        const double r = lab[c] - target[c];
+        a11 += ja * ja;
+        a12 += ja * jb;
+        a22 += jb * jb;
+        g1 += ja * r;
+        g2 += jb * r;
+      }
+      bool accepted = false;
+      for (int tries = 0; tries < 10; ++tries, mu *= 10) {
+        const double b11 = a11 * (1 + mu), b22 = a22 * (1 + mu);
+        const double det = b11 * b22 - a12 * a12;
+        if (!(det > 0)) continue;
+        const double da = -(b22 * g1 - a12 * g2) / det, db = -(b11 * g2 - a12 * g1) / det;
+        const double trial[3] = {m[0] - da - db, m[1] + da, m[2] + db};
+        // Colours of mixtures off the simplex can leave the cube's positive octant.
+        const color::Vec3<double> c = Color(trial);
+        if (c[0] < 0 || c[1] < 0 || c[2] < 0) continue;
+        const double et = energy(trial);
+        if (et < e) {
+          const double gain = e - et;
+          std::copy(trial, trial + 3, m);
+          e = et;
+          mu = std::max(mu * 0.1, 1e-12);
+          accepted = gain > 1e-15 * (1 + e);
+          break;
+        }
+      }
+      if (!accepted) break;
+    }
+    if (m[0] >= 0 && m[1] >= 0 && m[2] >= 0) offer(m);
+  }
+
+  // Edges (vertices included).
+  constexpr double kGolden = 0.6180339887498949;  // (sqrt 5 - 1) / 2
+  for (int i = 0; i < 3; ++i) {
+    const int j = (i + 1) % 3;
+    auto at = [&](double s, double* m) {
+      m[0] = m[1] = m[2] = 0;
+      m[i] = 1 - s;
+      m[j] = s;
+    };
+    double m[3], best_s = 0, best_e = std::numeric_limits<double>::infinity();
+    for (int k = 0; k <= kInvertGrid * 4; ++k) {
+      const double s = static_cast<double>(k) / (kInvertGrid * 4);
+      at(s, m);
+      const double e = energy(m);
+      if (e < best_e) best_e = e, best_s = s;
+    }
+    double lo = std::max(0.0, best_s - 1.0 / (kInvertGrid * 4));
+    double hi = std::min(1.0, best_s + 1.0 / (kInvertGrid * 4));
+    double x1 = hi - kGolden * (hi - lo), x2 = lo + kGolden * (hi - lo);
+    at(x1, m);
+    double f1 = energy(m);
+    at(x2, m);
+    double f2 = energy(m);
+    for (int it = 0; it < 60 && hi - lo > 1e-13; ++it) {
+      if (f1 < f2) {
+        hi = x2, x2 = x1, f2 = f1, x1 = hi - kGolden * (hi - lo);
+        at(x1, m);
+        f1 = energy(m);
+      } else {
+        lo = x1, x1 = x2, f1 = f2, x2 = lo + kGolden * (hi - lo);
+        at(x2, m);
+        f2 = energy(m);
+      }
+    }
+    at(best_s, m);
+    offer(m);
+    at(0.5 * (lo + hi), m);
+    offer(m);
   }
 }
 
@@ -301,13 +450,35 @@ SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int
     if (!std::isfinite(target_linear[i]))
       throw Error(fmt::format("sublayer plan: non-finite target colour at pixel {}", i / 3));
 
-  // Step 2: the mixtures the linear model says make each target.
+  // Step 2: the mixtures the linear model says make each target, solved once per distinct
+  // colour (in parallel; each solve is independent, so the result does not depend on threads).
+  using Rgb = std::array<double, 3>;
+  std::vector<std::size_t> order(pixels);
+  std::iota(order.begin(), order.end(), 0);
+  auto colour = [&](std::size_t p) {
+    return Rgb{target_linear[3 * p], target_linear[3 * p + 1], target_linear[3 * p + 2]};
+  };
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t x, std::size_t y) { return colour(x) < colour(y); });
+  std::vector<std::size_t> first;  // index into `order` of each distinct colour's first pixel
+  for (std::size_t i = 0; i < pixels; ++i)
+    if (i == 0 || colour(order[i]) != colour(order[i - 1])) first.push_back(i);
+  Mixtures solved(first.size(), 3);
+  const auto distinct = static_cast<std::int64_t>(first.size());
+#pragma omp parallel for schedule(dynamic, 64)
+  for (std::int64_t u = 0; u < distinct; ++u) {
+    const Rgb c = colour(order[first[static_cast<std::size_t>(u)]]);
+    model.Invert({c[0], c[1], c[2]}, solved.row(static_cast<std::size_t>(u)).data());
+  }
   plan.linear_mixtures = Mixtures(pixels, 3);
   std::vector<Point> points(pixels);
-  for (std::size_t p = 0; p < pixels; ++p) {
-    double* w = plan.linear_mixtures.row(p).data();
-    model.Invert({target_linear[3 * p], target_linear[3 * p + 1], target_linear[3 * p + 2]}, w);
-    points[p] = {w[1], w[2]};
+  for (std::size_t u = 0; u < first.size(); ++u) {
+    const std::size_t end = u + 1 < first.size() ? first[u + 1] : pixels;
+    const auto w = solved.row(u);
+    for (std::size_t i = first[u]; i < end; ++i) {
+      std::copy(w.begin(), w.end(), plan.linear_mixtures.row(order[i]).begin());
+      points[order[i]] = {w[1], w[2]};
+    }
   }
 
   // Step 3: the smallest simplex containing them: a triangle, or a segment or a point.
@@ -374,17 +545,18 @@ SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int
     return color::kLinearSrgbToXyz[1][0] * c[0] + color::kLinearSrgbToXyz[1][1] * c[1] +
            color::kLinearSrgbToXyz[1][2] * c[2];
   };
-  std::vector<std::size_t> order(k);
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
+  std::vector<std::size_t> print_order(k);
+  std::iota(print_order.begin(), print_order.end(), 0);
+  std::stable_sort(print_order.begin(), print_order.end(), [&](std::size_t x, std::size_t y) {
     return luminance(mix[x]) < luminance(mix[y]);
   });
   plan.strata = Mixtures(k, 3);
   for (std::size_t i = 0; i < k; ++i)
-    for (int m = 0; m < 3; ++m) plan.strata.row(i)[m] = std::max(mix[order[i]][m], 0.0);
+    for (int m = 0; m < 3; ++m) plan.strata.row(i)[m] = std::max(mix[print_order[i]][m], 0.0);
   std::vector<double> reordered(plan.thickness.size());
   for (std::size_t p = 0; p < pixels; ++p)
-    for (std::size_t i = 0; i < k; ++i) reordered[p * k + i] = plan.thickness[p * k + order[i]];
+    for (std::size_t i = 0; i < k; ++i)
+      reordered[p * k + i] = plan.thickness[p * k + print_order[i]];
   plan.thickness = std::move(reordered);
   return plan;
 }

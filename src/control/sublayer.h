@@ -52,9 +52,17 @@ class LinearMixing {
   explicit LinearMixing(const KubelkaMunk& km);
 
   color::Vec3<double> Color(const double* w) const;
-  // The mixture on the simplex whose linear colour is nearest to `linear_rgb` (least squares;
-  // exact for a colour on the triangle P w). Writes 3 values into w.
+  // The mixture on the simplex whose linear colour is nearest to `linear_rgb` in CIELAB
+  // (minimum-DeltaE76 clipping, the rule GamutMap applies under Kubelka-Munk), by projected
+  // Levenberg-Marquardt from three starts; exact for a colour on the triangle P w. Writes 3
+  // values into w.
   void Invert(const color::Vec3<double>& linear_rgb, double* w) const;
+  // The point of the triangle nearest to `linear_rgb` in linear sRGB (Euclidean least squares).
+  void NearestInLinearRgb(const color::Vec3<double>& linear_rgb, double* w) const;
+  // The central projection: v with P v = linear_rgb scaled to sum 1 (the barycentric
+  // coordinates of the ray from black through the colour where it meets the triangle's plane),
+  // projected onto the simplex; false when the ray misses the plane.
+  bool CentralProjection(const color::Vec3<double>& linear_rgb, double* w) const;
 
  private:
   std::array<color::Vec3<double>, 3> p_;
