@@ -7,7 +7,7 @@ SAMPLE ?= data/samples/astronaut.png
 # scripts/fetch-eval-images.sh). Exit status 3 from fusedep eval (a controller not available in
 # this build, or a file skipped; each is reported) does not fail the target.
 EVAL_WIDTH ?= 256
-EVAL_CONTROLLERS ?= naive,delay,optimal,learned
+EVAL_CONTROLLERS ?= naive,delay,optimal,learned,sublayer
 EVAL_IMAGES ?= data/eval
 EVAL_OUT ?= out/eval
 EVAL_RUN ?=

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -128,6 +129,13 @@ PrintResult PrintImage(const PrintArgs& a) {
   if (sublayer) {
     cmy = SublayerMaterials(materials);
   } else {
+    std::vector<std::string> names = ControllerNames();
+    if (std::find(names.begin(), names.end(), a.controller) == names.end()) {
+      names.push_back(kSublayerController);
+      std::sort(names.begin(), names.end());
+      throw Error(fmt::format("unknown controller '{}' (valid: {})", a.controller,
+                              fmt::join(names, ", ")));
+    }
     controller = MakeController(a.controller, a.controller_options);
   }
   if (printer.bed_size) {  // fail before the work, not after it
@@ -162,15 +170,14 @@ PrintResult PrintImage(const PrintArgs& a) {
   nlohmann::json m;
   std::vector<std::pair<std::string, std::string>> files;  // name, content (besides the PNGs)
   Image cmy_target;
+  double simulate_seconds = 0, score_seconds = 0;
   if (sublayer) {
     const GamutMap cmy_gamut = LoadGamut(*cmy, a.common);
     stage("cmy_gamut_table");
     const SublayerPrinted s = PrintSublayer(source, cmy_gamut, target.target);
-    stages["plan"] = s.plan_seconds;
-    stages["simulate"] = s.simulate_seconds;
-    stages["metrics"] = s.score_seconds;
-    since = Clock::now();
     r.plan_seconds = s.plan_seconds;
+    simulate_seconds = s.simulate_seconds;
+    score_seconds = s.score_seconds;
     r.print = s.print;
     r.scores = s.scores;
     r.sublayer_note = s.Details(a.nozzle)["cmy_gamut"]["note"];
@@ -194,16 +201,18 @@ PrintResult PrintImage(const PrintArgs& a) {
     m["sublayer"] = d;
   } else {
     const PrintedTarget p = PrintTarget(target, *controller, a.progress);
-    stages["plan"] = p.plan_seconds;
-    stages["simulate"] = p.simulate_seconds;
-    stages["metrics"] = p.score_seconds;
-    since = Clock::now();
     r.plan_seconds = p.plan_seconds;
+    simulate_seconds = p.simulate_seconds;
+    score_seconds = p.score_seconds;
     r.print = p.print;
     r.scores = p.scores;
     files = {{"feedrates.csv", FeedRatesCsv(path, p.commands, materials.Names())},
              {"print.gcode", WriteGcode(printer, path, p.commands, materials.Names(), flavor)}};
   }
+  stages["plan"] = r.plan_seconds;
+  stages["simulate"] = simulate_seconds;
+  stages["metrics"] = score_seconds;
+  since = Clock::now();
   r.psnr = r.scores.psnr;
   r.ssim = r.scores.ssim;  // NaN (null in JSON) for prints under 11 px
   r.de76 = r.scores.de76;

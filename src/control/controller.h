@@ -11,8 +11,10 @@
 //          predicted chamber), with a colour-checked fallback where the simplex forbids it
 //          (delay.cpp, which also records the measurements)
 //
-// and controllers in other files or layers ("optimal", "learned", "sublayer") join through the
-// registry: a layer above control (e.g. learn) calls RegisterController once at start-up.
+// and controllers in other files or layers ("optimal", "learned") join through the registry: a
+// layer above control (e.g. learn) calls RegisterController once at start-up. The stratified
+// baseline "sublayer" (control/sublayer.h) is not a Controller: its plan is constant-mix strata
+// and per-pixel thicknesses, not a command sequence, and `print` and `eval` run it by name.
 //
 // Options are one JSON-able struct, ControllerOptions; every field, its JSON key and its default
 // are listed below. Unknown JSON keys are errors, so a typo in a config never passes silently.
