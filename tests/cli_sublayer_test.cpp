@@ -176,7 +176,8 @@ TEST_F(CliSublayerTest, ReportsThePixelsOutsideTheCmyGamut) {
     for (int c = 0; c < 16; ++c)
       for (int ch = 0; ch < 3; ++ch) {
         const double yellow = mats["materials"][2]["reflectance"][ch];
-        img.rgb.push_back(c < 8 ? 255 : static_cast<std::uint8_t>(std::lround(Encode(yellow) * 255)));
+        img.rgb.push_back(c < 8 ? 255
+                                : static_cast<std::uint8_t>(std::lround(Encode(yellow) * 255)));
       }
   SavePng(dir_ / "half.png", img);
   ASSERT_EQ(Print(dir_ / "half.png", "p", 16).status, 0);
@@ -193,7 +194,8 @@ TEST_F(CliSublayerTest, ACmyMaterialsFileGivesTheSameTargets) {
   mats["materials"].erase(4);  // white
   mats["materials"].erase(3);  // black
   std::ofstream(dir_ / "cmy.json") << mats.dump();
-  const auto r = Print(kSamples / "coffee.png", "p", 20, "--materials " + Quote((dir_ / "cmy.json").string()));
+  const auto r =
+      Print(kSamples / "coffee.png", "p", 20, "--materials " + Quote((dir_ / "cmy.json").string()));
   ASSERT_EQ(r.status, 0) << r.output;
   const Image a = LoadImage(dir_ / "p" / "target.png");
   const Image b = LoadImage(dir_ / "p" / "target-cmy.png");
@@ -205,7 +207,8 @@ TEST_F(CliSublayerTest, MaterialsWithoutCmyAreAnErrorWithNoOutput) {
   nlohmann::json mats = Json(kSource / "data" / "materials" / "cmykw-pla.json");
   mats["materials"].erase(2);  // no yellow
   std::ofstream(dir_ / "cmkw.json") << mats.dump();
-  const auto r = Print(kSamples / "coffee.png", "p", 20, "--materials " + Quote((dir_ / "cmkw.json").string()));
+  const auto r = Print(kSamples / "coffee.png", "p", 20,
+                       "--materials " + Quote((dir_ / "cmkw.json").string()));
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_NE(r.output.find("yellow"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("cyan, magenta and yellow"), std::string::npos) << r.output;

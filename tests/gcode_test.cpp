@@ -141,7 +141,8 @@ ParsedProgram Interpret(const std::string& gcode, std::size_t n) {
       const double e = c.Has('E') ? c.Num('E') : 0.0;
       if (in_image) {
         prog.image_e += e;
-        if (e > 0 && (nx != x || ny != y)) prog.moves.push_back({x, y, nx, ny, e, mix, nz, pass, in_purge});
+        if (e > 0 && (nx != x || ny != y))
+          prog.moves.push_back({x, y, nx, ny, e, mix, nz, pass, in_purge});
       }
       x = nx;
       y = ny;

@@ -23,9 +23,8 @@ Materials DefaultMaterials() {
 }
 
 // The CMY primaries of the default file, read from the file's numbers (not through the code).
-const std::array<color::Vec3<double>, 3> kCmy = {{{0.005, 0.36799, 0.562149},
-                                                  {0.586765, 0.038299, 0.262545},
-                                                  {0.917082, 0.486619, 0.014884}}};
+const std::array<color::Vec3<double>, 3> kCmy = {
+    {{0.005, 0.36799, 0.562149}, {0.586765, 0.038299, 0.262545}, {0.917082, 0.486619, 0.014884}}};
 
 color::Vec3<double> Mix(const double* w) {
   color::Vec3<double> c{};
@@ -184,7 +183,7 @@ TEST(LinearMixing, CentralProjectionKeepsTheRayFromBlack) {
 }
 
 TEST(ConvexHull, SquareWithInteriorAndEdgePoints) {
-  std::vector<SimplexPoint> pts = {{0.1, 0.1}, {0.3, 0.1}, {0.3, 0.3}, {0.1, 0.3},
+  std::vector<SimplexPoint> pts = {{0.1, 0.1}, {0.3, 0.1}, {0.3, 0.3},   {0.1, 0.3},
                                    {0.2, 0.1}, {0.2, 0.2}, {0.15, 0.25}, {0.1, 0.1}};
   const auto hull = ConvexHull(pts);
   ASSERT_EQ(hull.size(), 4u);
@@ -216,8 +215,8 @@ TEST(MinimumEnclosingTriangle, ATrianglePointSetIsItsOwnAnswer) {
 TEST(MinimumEnclosingTriangle, SquareNeedsTwiceItsArea) {
   // The smallest triangle around a parallelogram has twice its area (a classical result).
   const double s = 0.08;
-  const std::vector<SimplexPoint> sq = {{0.25, 0.25}, {0.25 + s, 0.25}, {0.25 + s, 0.25 + s},
-                                        {0.25, 0.25 + s}};
+  const std::vector<SimplexPoint> sq = {
+      {0.25, 0.25}, {0.25 + s, 0.25}, {0.25 + s, 0.25 + s}, {0.25, 0.25 + s}};
   const auto got = MinimumEnclosingTriangle(sq);
   EXPECT_NEAR(TriangleArea(got), 2 * s * s, 1e-6 * s * s);
   for (const auto& p : sq) EXPECT_TRUE(Contains(got, p));
@@ -406,8 +405,8 @@ TEST(PlanSublayers, FlatAndTwoColourLayersNeedFewerStrata) {
 TEST(PlanSublayers, OutOfGamutTargetsAreProjectedAndStillEnclosed) {
   const LinearMixing model(kCmy);
   std::vector<double> target;  // saturated RGB corners, far off the CMY triangle
-  for (const color::Vec3<double> c : {color::Vec3<double>{1, 0, 0}, {0, 1, 0}, {0, 0, 1},
-                                      {1, 1, 1}, {0, 0, 0}, {0.5, 0.2, 0.9}})
+  for (const color::Vec3<double> c :
+       {color::Vec3<double>{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 1, 1}, {0, 0, 0}, {0.5, 0.2, 0.9}})
     target.insert(target.end(), c.begin(), c.end());
   const SublayerPlan plan = PlanSublayers(target, 3, 2, model);
   ExpectThicknessesOnTheSimplex(plan);

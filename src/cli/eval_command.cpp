@@ -11,8 +11,8 @@
 #include <filesystem>
 #include <memory>
 #include <new>
-#include <optional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 
 #include "cli/common.h"

@@ -7,8 +7,8 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <optional>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "cli/common.h"
 #include "cli/progress.h"
@@ -133,8 +133,8 @@ PrintResult PrintImage(const PrintArgs& a) {
     if (std::find(names.begin(), names.end(), a.controller) == names.end()) {
       names.push_back(kSublayerController);
       std::sort(names.begin(), names.end());
-      throw Error(fmt::format("unknown controller '{}' (valid: {})", a.controller,
-                              fmt::join(names, ", ")));
+      throw Error(
+          fmt::format("unknown controller '{}' (valid: {})", a.controller, fmt::join(names, ", ")));
     }
     controller = MakeController(a.controller, a.controller_options);
   }

@@ -33,8 +33,7 @@ nlohmann::json ScoresJson(const Scores& s) {
 
 }  // namespace
 
-SublayerPrinted PrintSublayer(const Image& source, const GamutMap& cmy_gamut,
-                              const Image& target) {
+SublayerPrinted PrintSublayer(const Image& source, const GamutMap& cmy_gamut, const Image& target) {
   SublayerPrinted s;
   const KubelkaMunk& km = cmy_gamut.km();
   const std::size_t pixels = source.Pixels();
@@ -75,8 +74,8 @@ SublayerPrinted PrintSublayer(const Image& source, const GamutMap& cmy_gamut,
   for (std::size_t p = 0; p < pixels; ++p) {
     const color::Vec3<double> believed =
         color::LinearToLab(linear.Color(s.plan.linear_mixtures.row(p).data()));
-    const color::Vec3<double> got = color::LinearToLab(color::Vec3<double>{
-        seen_linear[3 * p], seen_linear[3 * p + 1], seen_linear[3 * p + 2]});
+    const color::Vec3<double> got = color::LinearToLab(
+        color::Vec3<double>{seen_linear[3 * p], seen_linear[3 * p + 1], seen_linear[3 * p + 2]});
     const color::Vec3<double> wanted = color::LinearToLab(color::Vec3<double>{
         target_linear[3 * p], target_linear[3 * p + 1], target_linear[3 * p + 2]});
     const double e = color::DeltaE76(believed, got);
@@ -113,11 +112,11 @@ nlohmann::json SublayerPrinted::Details(const NozzleParams& nozzle) const {
       {"pixels", plan.pixels()},
       {"fraction", static_cast<double>(out_of_gamut) / pixels},
       {"threshold_de76", kOutOfGamutDeltaE},
-      {"note", fmt::format("the image was mapped into the CMY gamut first (minimum-DeltaE "
-                           "clipping with cyan, magenta and yellow alone): {} of {} px ({:.1f} "
-                           "%) were outside it by more than DeltaE76 {}",
-                           out_of_gamut, plan.pixels(), 100.0 * out_of_gamut / pixels,
-                           kOutOfGamutDeltaE)}};
+      {"note",
+       fmt::format("the image was mapped into the CMY gamut first (minimum-DeltaE "
+                   "clipping with cyan, magenta and yellow alone): {} of {} px ({:.1f} "
+                   "%) were outside it by more than DeltaE76 {}",
+                   out_of_gamut, plan.pixels(), 100.0 * out_of_gamut / pixels, kOutOfGamutDeltaE)}};
   d["vs_cmy_target"] = ScoresJson(cmy_scores);
   d["linear_model"] = {{"reproduction_de76_max", linear_error_max},
                        {"reproduction_de76_mean", linear_error_mean},

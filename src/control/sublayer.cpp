@@ -130,8 +130,8 @@ LinearMixing::LinearMixing(const std::array<color::Vec3<double>, 3>& primaries) 
 
 LinearMixing::LinearMixing(const KubelkaMunk& km) {
   if (km.materials() != 3)
-    throw Error(fmt::format("the linear colour model takes three primaries, not {}",
-                            km.materials()));
+    throw Error(
+        fmt::format("the linear colour model takes three primaries, not {}", km.materials()));
   for (int i = 0; i < 3; ++i) {
     double pure[3] = {0, 0, 0};
     pure[i] = 1;
@@ -371,9 +371,9 @@ std::array<Point, 3> MinimumEnclosingTriangle(std::span<const Point> points, int
   for (int k = 0; k < kGridDirections; ++k) theta.push_back(2 * kPi * k / kGridDirections);
   for (double& t : theta) t = std::fmod(t + 2 * kPi, 2 * kPi);
   std::sort(theta.begin(), theta.end());
-  theta.erase(std::unique(theta.begin(), theta.end(),
-                          [](double a, double b) { return b - a < 1e-12; }),
-              theta.end());
+  theta.erase(
+      std::unique(theta.begin(), theta.end(), [](double a, double b) { return b - a < 1e-12; }),
+      theta.end());
   const std::size_t n = theta.size();
   std::vector<double> cs(n), sn(n), support(n);
   for (std::size_t i = 0; i < n; ++i) {
@@ -519,8 +519,8 @@ SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int
       const Point& a = vertices[0];
       const Point& b = vertices[1];
       const double dx = b[0] - a[0], dy = b[1] - a[1];
-      const double s = std::clamp(((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / (dx * dx + dy * dy),
-                                  0.0, 1.0);
+      const double s =
+          std::clamp(((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / (dx * dx + dy * dy), 0.0, 1.0);
       h[0] = 1 - s;
       h[1] = s;
     } else {

@@ -256,8 +256,8 @@ class Writer {
         Line(fmt::format("; channel {} (mixing stepper {}): {}", kMarlinLetters[i], i + 1,
                          names[i]));
     } else {
-      Line(fmt::format("; flavour: rrf (mixing tool T{}, M567 ratios in drive order)",
-                       p_.rrf_tool));
+      Line(
+          fmt::format("; flavour: rrf (mixing tool T{}, M567 ratios in drive order)", p_.rrf_tool));
       for (std::size_t i = 0; i < names.size(); ++i)
         Line(fmt::format("; ratio {} (drive {} of tool {}): {}", i + 1, i + 1, p_.rrf_tool,
                          names[i]));
@@ -410,7 +410,8 @@ std::string WriteStrataGcode(const PrinterDescription& printer, const Path& path
     double sum = 0;
     for (double v : strata.row(k)) {
       if (!std::isfinite(v) || v < -kNegativeSlack)
-        throw Error(fmt::format("G-code: stratum {} has a mix fraction {} (must be >= 0)", k + 1, v));
+        throw Error(
+            fmt::format("G-code: stratum {} has a mix fraction {} (must be >= 0)", k + 1, v));
       sum += v;
     }
     if (std::abs(sum - 1.0) > kSumSlack)
@@ -418,18 +419,20 @@ std::string WriteStrataGcode(const PrinterDescription& printer, const Path& path
   }
   const auto pixels = static_cast<std::size_t>(path.width()) * path.height();
   if (thickness.size() != pixels * k_count)
-    throw Error(fmt::format("G-code: {} thickness values for {} px and {} strata",
-                            thickness.size(), pixels, k_count));
+    throw Error(fmt::format("G-code: {} thickness values for {} px and {} strata", thickness.size(),
+                            pixels, k_count));
   for (std::size_t p = 0; p < pixels; ++p) {
     double sum = 0;
     for (std::size_t k = 0; k < k_count; ++k) {
       const double v = thickness[p * k_count + k];
       if (!std::isfinite(v) || v < -kNegativeSlack)
-        throw Error(fmt::format("G-code: pixel {} has a stratum thickness {} (must be >= 0)", p, v));
+        throw Error(
+            fmt::format("G-code: pixel {} has a stratum thickness {} (must be >= 0)", p, v));
       sum += v;
     }
     if (std::abs(sum - 1.0) > kSumSlack)
-      throw Error(fmt::format("G-code: the strata thicknesses of pixel {} sum to {}, not 1", p, sum));
+      throw Error(
+          fmt::format("G-code: the strata thicknesses of pixel {} sum to {}, not 1", p, sum));
   }
   if (purge_steps < 0) throw Error(fmt::format("G-code: purge length {} < 0", purge_steps));
 

@@ -75,8 +75,9 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
 // of the pass's rounded running total). Before strata 2..K the chamber is purged: a lifted
 // travel, the new mix, and a purge line of `purge_steps` pitches at full layer height along +x
 // from origin x; purge j (before stratum j + 1) lies 2 j line widths below the centre of the
-// image's bottom row. Zero-thickness moves are kept (Z at the surface, E 0). Throws Error as WriteGcode does, and for strata or thicknesses that are not
-// as stated, a negative purge length, or a move or purge line off the bed.
+// image's bottom row. Zero-thickness moves are kept (Z at the surface, E 0). Throws Error as
+// WriteGcode does, and for strata or thicknesses that are not as stated, a negative purge length,
+// or a move or purge line off the bed.
 std::string WriteStrataGcode(const PrinterDescription& printer, const Path& path,
                              const Mixtures& strata, std::span<const double> thickness,
                              const std::vector<std::string>& material_names, GcodeFlavor flavor,
