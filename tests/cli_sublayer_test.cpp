@@ -188,14 +188,15 @@ TEST_F(CliSublayerTest, ReportsThePixelsOutsideTheCmyGamut) {
   EXPECT_EQ(Json(dir_ / "p" / "metrics.json")["time_factor"], 2);
 }
 
-TEST_F(CliSublayerTest, ACmyMaterialsFileGivesTheSameTargets) {
-  // A file holding only C, M and Y (copied from the default): the print's gamut is the CMY one.
-  nlohmann::json mats = Json(kSource / "data" / "materials" / "cmykw-pla.json");
-  mats["materials"].erase(4);  // white
-  mats["materials"].erase(3);  // black
-  std::ofstream(dir_ / "cmy.json") << mats.dump();
-  const auto r =
-      Print(kSamples / "coffee.png", "p", 20, "--materials " + Quote((dir_ / "cmy.json").string()));
+TEST_F(CliSublayerTest, TheShippedCmyFileIsTheCmyOfTheDefaultAndGivesTheSameTargets) {
+  const fs::path dir = kSource / "data" / "materials";
+  const nlohmann::json all = Json(dir / "cmykw-pla.json");
+  const nlohmann::json cmy = Json(dir / "cmy-pla.json");
+  ASSERT_EQ(cmy["materials"].size(), 3u);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(cmy["materials"][i], all["materials"][i]);
+  // With only C, M and Y the print's gamut is the CMY one, and the G-code has three channels.
+  const auto r = Print(kSamples / "coffee.png", "p", 20,
+                       "--materials " + Quote((dir / "cmy-pla.json").string()));
   ASSERT_EQ(r.status, 0) << r.output;
   const Image a = LoadImage(dir_ / "p" / "target.png");
   const Image b = LoadImage(dir_ / "p" / "target-cmy.png");
