@@ -248,5 +248,22 @@ TEST_F(CliSublayerTest, EvalRowEqualsPrint) {
   EXPECT_NE(Slurp(dir_ / "eval" / "table.md").find("| sublayer |"), std::string::npos);
 }
 
+TEST_F(CliSublayerTest, EvalLeavesSublayerOutForMaterialsWithoutCmy) {
+  fs::create_directories(dir_ / "images");
+  fs::copy_file(kSamples / "coffee.png", dir_ / "images" / "coffee.png");
+  nlohmann::json mats = Json(kSource / "data" / "materials" / "cmykw-pla.json");
+  mats["materials"].erase(0);  // no cyan
+  std::ofstream(dir_ / "mykw.json") << mats.dump();
+  const auto r =
+      RunFusedep("eval --images " + Quote((dir_ / "images").string()) +
+                     " --controllers naive,sublayer -o " + Quote((dir_ / "eval").string()) +
+                     " --lut-grid 9 --width 16 --materials " + Quote((dir_ / "mykw.json").string()),
+                 Env());
+  EXPECT_EQ(r.status, 3) << r.output;  // evaluated, with something left out
+  EXPECT_NE(r.output.find("controller 'sublayer' skipped"), std::string::npos) << r.output;
+  const nlohmann::json j = Json(dir_ / "eval" / "results.json");
+  EXPECT_EQ(j["controllers"], nlohmann::json({"naive"}));
+}
+
 }  // namespace
 }  // namespace fusedep

@@ -175,6 +175,7 @@ PrintResult PrintImage(const PrintArgs& a) {
     const GamutMap cmy_gamut = LoadGamut(*cmy, a.common);
     stage("cmy_gamut_table");
     const SublayerPrinted s = PrintSublayer(source, cmy_gamut, target.target);
+    since = Clock::now();  // the plan's files are the "csv_gcode" stage
     r.plan_seconds = s.plan_seconds;
     simulate_seconds = s.simulate_seconds;
     score_seconds = s.score_seconds;
@@ -201,6 +202,7 @@ PrintResult PrintImage(const PrintArgs& a) {
     m["sublayer"] = d;
   } else {
     const PrintedTarget p = PrintTarget(target, *controller, a.progress);
+    since = Clock::now();
     r.plan_seconds = p.plan_seconds;
     simulate_seconds = p.simulate_seconds;
     score_seconds = p.score_seconds;
@@ -212,7 +214,6 @@ PrintResult PrintImage(const PrintArgs& a) {
   stages["plan"] = r.plan_seconds;
   stages["simulate"] = simulate_seconds;
   stages["metrics"] = score_seconds;
-  since = Clock::now();
   r.psnr = r.scores.psnr;
   r.ssim = r.scores.ssim;  // NaN (null in JSON) for prints under 11 px
   r.de76 = r.scores.de76;
