@@ -422,7 +422,8 @@ std::array<Point, 3> MinimumEnclosingTriangle(std::span<const Point> points, int
     if (!improved) delta /= 2;
   }
   std::array<Point, 3> v;
-  supports.Evaluate(best_theta, &v);
+  if (!std::isfinite(supports.Evaluate(best_theta, &v)))  // cannot happen: best is feasible
+    throw Error("minimum enclosing triangle: no feasible triangle found (internal error)");
   for (Point& p : v) {  // onto the simplex (moves a vertex by at most kSimplexSlack)
     p[0] = std::max(p[0], 0.0);
     p[1] = std::max(p[1], 0.0);
