@@ -184,6 +184,10 @@ TEST(LearnImitation, LearnsTheInverseOnATrivialPrinterFromAWrongStart) {
   const double first = std::stod(rows[1][5]), last = std::stod(rows.back()[5]);
   EXPECT_LT(r.val_de76, r.naive_de76 + 1.0) << "first round " << first;
   EXPECT_LT(last, 0.5 * first);
+  for (const char* f : {"imitation.csv", "imitation.svg", "imitation-best-policy.pt",
+                        "imitation-checkpoint.bin", "policy.pt", "best-policy.pt", "curve.csv"})
+    EXPECT_TRUE(std::filesystem::exists(dir.path() / f)) << f;
+  EXPECT_NE(ReadFile(dir.path() / "imitation.svg").find("polyline"), std::string::npos);
 }
 
 TEST(LearnImitation, SameSeedSameResultAndResumeAcrossBothPhases) {

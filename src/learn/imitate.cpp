@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "color/delta_e.h"
+#include "learn/curve.h"
 #include "learn/env.h"
 #include "learn/expert.h"
 #include "learn/kernel.h"
@@ -68,6 +69,32 @@ std::string RowsCsv(const std::vector<Row>& rows) {
     csv += fmt::format("{},{},{:.6g},{:.9g},{:.9g},{:.9g},{:.9g},{:.3f}\n", r.round, r.samples,
                        r.expert_share, r.rollout_de76, r.loss, r.val_de76, r.val_psnr, r.wall);
   return csv;
+}
+
+std::string RowsSvg(const std::vector<Row>& rows, const Score& naive, const Score& shift) {
+  CurveSeries de{"policy (validation)", "#c0392b", {}, {}, false};
+  CurveSeries psnr{"policy (validation)", "#c0392b", {}, {}, false};
+  CurveSeries loss{"imitation loss (predicted DeltaE76 added)", "#2471a3", {}, {}, false};
+  for (const Row& r : rows) {
+    de.x.push_back(r.round), de.y.push_back(r.val_de76);
+    psnr.x.push_back(r.round), psnr.y.push_back(r.val_psnr);
+    loss.x.push_back(r.round), loss.y.push_back(r.loss);
+  }
+  const double x1 = rows.empty() ? 1.0 : std::max(1.0, static_cast<double>(rows.back().round));
+  auto line = [&](const char* label, const char* color, double y) {
+    return CurveSeries{label, color, {0.0, x1}, {y, y}, true};
+  };
+  return CurveSvg(
+      {CurvePanel{"Imitation: validation mean DeltaE76 (lower is better)",
+                  "DAgger round",
+                  "DeltaE76",
+                  {de, line("naive", "#7f8c8d", naive.de76), line("shift rule", "#27ae60", shift.de76)}},
+       CurvePanel{"Imitation: validation PSNR (higher is better)",
+                  "DAgger round",
+                  "PSNR (dB)",
+                  {psnr, line("naive", "#7f8c8d", naive.psnr),
+                   line("shift rule", "#27ae60", shift.psnr)}},
+       CurvePanel{"Imitation loss, last epoch", "DAgger round", "DeltaE76", {loss}}});
 }
 
 void PutU64(std::string& out, std::uint64_t v) {
@@ -397,6 +424,7 @@ ImitationResult Imitate(const ImitationSetup& setup, ActorCritic& model, bool re
                        {"rows", rows_json}};
     WriteFileAtomically(checkpoint_path, Pack({meta.dump(), torch_bytes}));
     WriteFileAtomically(setup.run_dir / "imitation.csv", RowsCsv(rows));
+    WriteFileAtomically(setup.run_dir / "imitation.svg", RowsSvg(rows, setup.naive, setup.shift));
 
     if (progress) {
       TrainProgress p;
@@ -415,6 +443,10 @@ ImitationResult Imitate(const ImitationSetup& setup, ActorCritic& model, bool re
     }
   }
 
+  if (!rows.empty()) {  // also after a resume that had nothing left to do
+    WriteFileAtomically(setup.run_dir / "imitation.csv", RowsCsv(rows));
+    WriteFileAtomically(setup.run_dir / "imitation.svg", RowsSvg(rows, setup.naive, setup.shift));
+  }
   ImitationResult result;
   result.rounds = round;
   result.finished = round >= c.imitation_rounds;

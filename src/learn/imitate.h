@@ -15,7 +15,8 @@
 // cloning lacks: the policy learns to recover from its own mistakes.
 //
 // Files in the run folder: imitation.csv (one row per round: round, samples, expert_share,
-// rollout_de76, loss, val_de76, val_psnr, wall_seconds), imitation-best-policy.pt,
+// rollout_de76, loss, val_de76, val_psnr, wall_seconds), imitation.svg (validation against the
+// rounds, with the naive and shift-rule lines), imitation-best-policy.pt,
 // imitation-checkpoint.bin (after each round, atomically: actor, optimiser, random state, rows)
 // and imitation-data/round-R.bin (each round's samples), so an interrupted phase resumes at
 // its last finished round with the same result.
@@ -45,6 +46,7 @@ struct ImitationSetup {
   std::filesystem::path run_dir;
   std::string config_json;
   std::vector<std::string> material_names;
+  Score naive, shift;  // baselines on the validation crops, drawn in imitation.svg
 };
 
 struct ImitationResult {

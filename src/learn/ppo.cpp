@@ -255,13 +255,18 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
     is.run_dir = run_dir;
     is.config_json = config_json;
     is.material_names = materials.Names();
+    is.naive = naive;
+    is.shift = shift;
     WriteFileAtomically(run_dir / "config.json", config_json + "\n");
     const int stop_rounds =
         options.stop_after > 0
             ? static_cast<int>(std::min<std::int64_t>(options.stop_after, config.imitation_rounds))
             : 0;
     const ImitationResult ir = Imitate(is, model, imitation_resume, stop_rounds, progress);
-    imitation_seconds = ir.seconds;
+    // The PPO phase counts on from the imitation phase's wall time (which includes any resumed
+    // time), not from this process's start.
+    imitation_seconds =
+        ir.seconds - std::chrono::duration<double>(Clock::now() - t_start).count();
     imitation_rounds = ir.rounds;
     const bool stopped_before_ppo = options.stop_after > 0 &&
                                     options.stop_after <= config.imitation_rounds &&
