@@ -149,6 +149,32 @@ TEST_F(SimulateTest, ChunkedParallelRunEqualsTheSequentialLoopBitForBit) {
   }
 }
 
+TEST_F(SimulateTest, EachPartIsTheSameWhicheverOthersAreComputed) {
+  const Path path = Path::Serpentine(97, 89);  // several chunks, the last one partial
+  const Mixtures u = RandomMixtures(static_cast<std::size_t>(path.steps()), 5, 17);
+  const NozzleParams p;
+  for (const int threads : {1, 2, 3}) {
+    const Canvas all = Simulate(path, u, *km_, p, threads);
+    const Canvas srgb = Simulate(path, u, *km_, p, threads, kSrgbOnly);
+    EXPECT_EQ(srgb.srgb, all.srgb) << threads << " threads";
+    EXPECT_TRUE(srgb.lab.empty());
+    EXPECT_TRUE(srgb.deposited.w.empty());
+    EXPECT_EQ(srgb.width, 97);
+    EXPECT_EQ(srgb.height, 89);
+    const Canvas lab = Simulate(path, u, *km_, p, threads, CanvasParts{false, false, true});
+    EXPECT_EQ(lab.lab, all.lab) << threads << " threads";
+    EXPECT_TRUE(lab.srgb.empty());
+    const Canvas mixtures = Simulate(path, u, *km_, p, threads, CanvasParts{true, false, false});
+    EXPECT_EQ(mixtures.deposited.w, all.deposited.w) << threads << " threads";
+    EXPECT_TRUE(mixtures.srgb.empty() && mixtures.lab.empty());
+  }
+  // A reused canvas drops the parts no longer asked for.
+  Canvas canvas = Simulate(path, u, *km_, p);
+  Simulate(path, u, *km_, p, canvas, 2, kSrgbOnly);
+  EXPECT_TRUE(canvas.lab.empty() && canvas.deposited.w.empty());
+  EXPECT_EQ(canvas.srgb, Simulate(path, u, *km_, p).srgb);
+}
+
 TEST_F(SimulateTest, ReusedCanvasGivesTheSameResult) {
   const Path big = Path::Serpentine(90, 70), small = Path::Serpentine(13, 7);
   const Mixtures ub = RandomMixtures(static_cast<std::size_t>(big.steps()), 5, 3);

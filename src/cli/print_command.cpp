@@ -59,7 +59,7 @@ PrintedTarget PrintTarget(const PreparedTarget& t, Controller& controller,
   p.commands = controller.Plan(t.job, progress);
   p.plan_seconds = Seconds(since);
   since = Clock::now();
-  const Canvas canvas = Simulate(*t.path, p.commands, *t.job.km, t.job.nozzle);
+  const Canvas canvas = Simulate(*t.path, p.commands, *t.job.km, t.job.nozzle, 0, kSrgbOnly);
   p.print = QuantizeSrgb(canvas.srgb, canvas.width, canvas.height);
   p.simulate_seconds = Seconds(since);
   since = Clock::now();

@@ -28,7 +28,7 @@ void RunSimulate(const SimulateArgs& a) {
                             fmt::join(materials.Names(), ",")));
   const Path path = Path::Serpentine(rates.width, rates.height);
   const KubelkaMunk km(materials);
-  const Canvas canvas = Simulate(path, rates.commands, km, a.nozzle);
+  const Canvas canvas = Simulate(path, rates.commands, km, a.nozzle, 0, kSrgbOnly);
   SavePng(a.output, QuantizeSrgb(canvas.srgb, canvas.width, canvas.height));
   fmt::print("{}: {}x{} px simulated from {} (xi {}, delay {})\n", a.output, rates.width,
              rates.height, a.feedrates, a.nozzle.xi, a.nozzle.delay);

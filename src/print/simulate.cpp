@@ -137,9 +137,9 @@ void DispatchMaterials(int materials, F&& f) {
 }
 
 // The nozzle recursion over steps [begin, end), starting from the chamber `state` (the mixture
-// deposited at begin - 1), which it leaves at the mixture deposited at end - 1. Writes each
-// deposited row to m (indexed by step) when m is non-null. The step is written exactly as in
-// NozzleForward (out = keep * prev + xi * src, the command `delay` steps back or the default
+// deposited at begin - 1), which it leaves at the mixture deposited at end - 1. Writes the row
+// deposited at step t to m + (t - begin) * kN when m is non-null. The step is written exactly as
+// in NozzleForward (out = keep * prev + xi * src, the command `delay` steps back or the default
 // mixture before step `delay`), so both produce the same bits.
 template <int kN>
 void NozzleRange(std::int64_t begin, std::int64_t end, int delay, double keep, double xi,
@@ -152,9 +152,19 @@ void NozzleRange(std::int64_t begin, std::int64_t end, int delay, double keep, d
     for (int i = 0; i < kN; ++i) out[i] = keep * prev[i] + xi * src[i];
     for (int i = 0; i < kN; ++i) prev[i] = out[i];
     if (m)
-      for (int i = 0; i < kN; ++i) m[t * kN + i] = out[i];
+      for (int i = 0; i < kN; ++i) m[(t - begin) * kN + i] = out[i];
   }
   for (int i = 0; i < kN; ++i) state[i] = prev[i];
+}
+
+// Copies a chunk's colours (path order, 3 values a step) to their pixels of the raster.
+inline void Scatter(const float* from, const std::int64_t* order, std::size_t len, float* raster) {
+  for (std::size_t s = 0; s < len; ++s) {
+    float* px = raster + order[s] * 3;
+    px[0] = from[3 * s];
+    px[1] = from[3 * s + 1];
+    px[2] = from[3 * s + 2];
+  }
 }
 
 }  // namespace
@@ -180,14 +190,14 @@ void MixtureColors(const KubelkaMunk& km, std::span<const double> w, std::span<f
 }
 
 Canvas Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
-                const NozzleParams& nozzle, int threads) {
+                const NozzleParams& nozzle, int threads, CanvasParts parts) {
   Canvas canvas;
-  Simulate(path, commands, km, nozzle, canvas, threads);
+  Simulate(path, commands, km, nozzle, canvas, threads, parts);
   return canvas;
 }
 
 void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
-              const NozzleParams& nozzle, Canvas& canvas, int threads) {
+              const NozzleParams& nozzle, Canvas& canvas, int threads, CanvasParts parts) {
   const int n = km.materials();
   const std::vector<double> def = ResolvedDefaultMixture(nozzle, n);  // validates
   if (commands.materials != n)
@@ -199,12 +209,21 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
                             commands.rows(), steps, path.width(), path.height()));
   canvas.width = path.width();
   canvas.height = path.height();
-  // Every value is overwritten below; resize keeps the buffers of a canvas being reused.
+  // Every value asked for is overwritten below; resize keeps the buffers of a canvas being
+  // reused, clear empties a part not asked for (keeping its capacity).
+  auto size = [](auto& v, bool wanted, std::size_t values) {
+    if (wanted) {
+      v.resize(values);
+    } else {
+      v.clear();
+    }
+  };
   canvas.deposited.materials = n;
-  canvas.deposited.w.resize(static_cast<std::size_t>(steps) * n);
-  canvas.srgb.resize(static_cast<std::size_t>(steps) * 3);
-  canvas.lab.resize(static_cast<std::size_t>(steps) * 3);
-  if (steps == 0) return;
+  size(canvas.deposited.w, parts.deposited, static_cast<std::size_t>(steps) * n);
+  size(canvas.srgb, parts.srgb, static_cast<std::size_t>(steps) * 3);
+  size(canvas.lab, parts.lab, static_cast<std::size_t>(steps) * 3);
+  if (steps == 0 || !(parts.deposited || parts.srgb || parts.lab)) return;
+  const bool colour = parts.srgb || parts.lab;
 
   const double keep = 1.0 - nozzle.xi;  // as NozzleForward computes it
   const double xi = nozzle.xi;
@@ -213,19 +232,21 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
   // ahead and publishes the chamber before each chunk; pass 2 (parallel over chunks) reruns each
   // chunk's recursion from its true start, colours the deposit and scatters it into the raster.
   // Thread 0 runs pass 1 first (about 4 cycles a step, so it stays far ahead) and then joins
-  // pass 2; a chunk is started only once its start has been published.
+  // pass 2; a chunk is started only once its start has been published. A thread that has just
+  // run chunk c - 1 starts chunk c from its own end state, which is the same value; so with one
+  // thread there is no pass 1 at all.
   std::vector<double> starts(static_cast<std::size_t>(chunks) * n);
   std::copy(def.begin(), def.end(), starts.begin());
   std::atomic<std::int64_t> published{1};  // chunks whose start state is in `starts`
   std::atomic<std::int64_t> next{0};       // the next chunk to hand out in pass 2
   if (threads <= 0) threads = omp_get_max_threads();
   const std::int64_t* order = path.order().data();
-  double* m = canvas.deposited.w.data();
-  float* out_srgb = canvas.srgb.data();
-  float* out_lab = canvas.lab.data();
+  double* m = parts.deposited ? canvas.deposited.w.data() : nullptr;
+  float* out_srgb = parts.srgb ? canvas.srgb.data() : nullptr;
+  float* out_lab = parts.lab ? canvas.lab.data() : nullptr;
 #pragma omp parallel num_threads(static_cast <int>(std::min <std::int64_t>(threads, chunks)))
   {
-    if (omp_get_thread_num() == 0) {
+    if (omp_get_thread_num() == 0 && omp_get_num_threads() > 1) {
       DispatchMaterials(n, [&](auto k) {
         constexpr int kN = decltype(k)::value;
         double state[kN];
@@ -238,28 +259,34 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
         }
       });
     }
-    std::vector<double> lin(kSimulateChunk * 3);
-    std::vector<float> srgb(kSimulateChunk * 3), lab(kSimulateChunk * 3);
+    // Per-thread scratch, allocated once per call: the chunk's deposit when the canvas does not
+    // keep it, its reflectances and its colours in path order.
+    std::vector<double> local_m(m || !colour ? 0 : kSimulateChunk * n);
+    std::vector<double> lin(colour ? kSimulateChunk * 3 : 0);
+    std::vector<float> srgb(out_srgb ? kSimulateChunk * 3 : 0);
+    std::vector<float> lab(out_lab ? kSimulateChunk * 3 : 0);
+    double carry[kMaxMaterials];  // the chamber after this thread's previous chunk
+    std::int64_t last = -1;       // that chunk
     for (std::int64_t c = next.fetch_add(1); c < chunks; c = next.fetch_add(1)) {
-      while (published.load(std::memory_order_acquire) <= c) std::this_thread::yield();
+      const bool carried = c > 0 && c == last + 1;
+      if (!carried)
+        while (published.load(std::memory_order_acquire) <= c) std::this_thread::yield();
       const std::int64_t begin = c * kSimulateChunk;
       const std::int64_t end = std::min(steps, begin + kSimulateChunk);
       const std::size_t len = static_cast<std::size_t>(end - begin);
+      double* mc = m ? m + begin * n : local_m.data();
       DispatchMaterials(n, [&](auto k) {
         constexpr int kN = decltype(k)::value;
-        double state[kN];
-        std::copy(starts.begin() + c * kN, starts.begin() + (c + 1) * kN, state);
-        NozzleRange<kN>(begin, end, nozzle.delay, keep, xi, def.data(), commands.w.data(), state,
-                        m);
+        if (!carried) std::copy(starts.begin() + c * kN, starts.begin() + (c + 1) * kN, carry);
+        NozzleRange<kN>(begin, end, nozzle.delay, keep, xi, def.data(), commands.w.data(), carry,
+                        mc);
       });
-      ColorRows(km, m + begin * n, len, lin.data(), srgb.data(), lab.data());
-      for (std::size_t s = 0; s < len; ++s) {
-        const std::int64_t px = order[begin + static_cast<std::int64_t>(s)];
-        for (int ch = 0; ch < 3; ++ch) {
-          out_srgb[px * 3 + ch] = srgb[s * 3 + ch];
-          out_lab[px * 3 + ch] = lab[s * 3 + ch];
-        }
-      }
+      last = c;
+      if (!colour) continue;
+      ColorRows(km, mc, len, lin.data(), out_srgb ? srgb.data() : nullptr,
+                out_lab ? lab.data() : nullptr);
+      if (out_srgb) Scatter(srgb.data(), order + begin, len, out_srgb);
+      if (out_lab) Scatter(lab.data(), order + begin, len, out_lab);
     }
   }
 }

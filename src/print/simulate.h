@@ -43,17 +43,31 @@ struct Canvas {
   std::vector<float> lab;   // raster order, width x height x 3, CIELAB (D65)
 };
 
+// Which parts of a Canvas Simulate computes. A part not asked for is left empty and costs
+// nothing: an image needs only srgb (the CIELAB conversion is about a third of a step, and the
+// deposited mixtures are 40 bytes a step of memory traffic). The parts computed do not depend on
+// which others are.
+struct CanvasParts {
+  bool deposited = true;
+  bool srgb = true;
+  bool lab = true;
+};
+
+// The sRGB raster alone (what print.png and `fusedep simulate` need).
+inline constexpr CanvasParts kSrgbOnly{false, true, false};
+
 // Simulates `commands` (path order, path.steps() rows of km.materials() values; rows should lie
 // on the simplex, which is not checked) along `path` through the nozzle and Kubelka-Munk.
 // `threads` <= 0 means all cores; the result does not depend on it. Throws Error if the nozzle
 // parameters are invalid or the commands do not match the path or the materials.
 Canvas Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
-                const NozzleParams& nozzle, int threads = 0);
+                const NozzleParams& nozzle, int threads = 0, CanvasParts parts = {});
 
 // The same into an existing canvas, reusing its buffers when the sizes match (no allocation, no
 // page faults: the form for repeated simulation, e.g. benchmarks and training loops).
 void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
-              const NozzleParams& nozzle, Canvas& canvas, int threads = 0);
+              const NozzleParams& nozzle, Canvas& canvas, int threads = 0,
+              CanvasParts parts = {});
 
 // The colours of `rows` mixtures (w: rows x N, row-major) as float sRGB and CIELAB (rows x 3
 // each, in the order of the input), with exactly the arithmetic Simulate uses. Either output may
