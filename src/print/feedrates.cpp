@@ -1,5 +1,6 @@
 #include "print/feedrates.h"
 
+#include <fmt/compile.h>
 #include <fmt/format.h>
 
 #include <charconv>
@@ -53,14 +54,23 @@ std::string FeedRatesCsv(const Path& path, const Mixtures& commands,
   for (const auto& m : materials) out += "," + m;
   out += "\n";
   out.reserve(out.size() + commands.rows() * (16 + 20 * n));
-  fmt::memory_buffer buf;
+  // Each row is formatted into a stack-sized buffer (integers by std::to_chars, doubles by fmt's
+  // shortest round-trip form, the format compiled once) and appended: no per-row allocation.
+  // A row is at most 3 integers of 20 digits and n doubles of 24 characters, plus separators.
+  std::vector<char> row(static_cast<std::size_t>(3 * 21 + 25 * n + 1));
+  char* const end = row.data() + row.size();
   for (std::int64_t s = 0; s < path.steps(); ++s) {
-    buf.clear();
-    fmt::format_to(std::back_inserter(buf), "{},{},{}", s, path.RowAt(s), path.ColAt(s));
-    for (double v : commands.row(static_cast<std::size_t>(s)))
-      fmt::format_to(std::back_inserter(buf), ",{}", v);  // shortest round-trip form
-    buf.push_back('\n');
-    out.append(buf.data(), buf.size());
+    char* p = std::to_chars(row.data(), end, s).ptr;
+    *p++ = ',';
+    p = std::to_chars(p, end, path.RowAt(s)).ptr;
+    *p++ = ',';
+    p = std::to_chars(p, end, path.ColAt(s)).ptr;
+    for (double v : commands.row(static_cast<std::size_t>(s))) {
+      *p++ = ',';
+      p = fmt::format_to(p, FMT_COMPILE("{}"), v);  // shortest round-trip form
+    }
+    *p++ = '\n';
+    out.append(row.data(), static_cast<std::size_t>(p - row.data()));
   }
   return out;
 }

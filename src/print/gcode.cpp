@@ -4,9 +4,11 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <numeric>
+#include <span>
 #include <string_view>
 
 #include "fusedep/version.h"
@@ -23,11 +25,20 @@ constexpr int kXyzDecimals = 3;                   // decimals of printed X Y Z (
 constexpr double kNegativeSlack = 1e-9;           // tolerated negative round-off, clamped to 0
 constexpr double kSumSlack = 1e-6;                // tolerated deviation of a row sum from 1
 
-// One straight printing move: `count` path steps from `first`, carrying one mix.
+// One straight printing move: `count` path steps from `first`; its mix is row k of the plan's
+// flat `units` array (moves x materials, one allocation for all moves).
 struct Move {
   std::int64_t first = 0;
   std::int64_t count = 0;
-  std::vector<std::int64_t> mix_units;  // mix in units of 10^-decimals, summing to 10^decimals
+};
+
+struct MovePlan {
+  std::vector<Move> moves;
+  std::vector<std::int64_t> units;  // per move, the mix in units of 10^-decimals (sum 10^decimals)
+  std::size_t materials = 0;
+  std::span<const std::int64_t> Mix(std::size_t k) const {
+    return {units.data() + k * materials, materials};
+  }
 };
 
 std::int64_t Pow10(int decimals) {
@@ -36,54 +47,82 @@ std::int64_t Pow10(int decimals) {
   return p;
 }
 
-// `units` * 10^-decimals as the shortest exact decimal ("0.25", "1", "0", "-0.0003").
-std::string FormatUnits(std::int64_t units, int decimals) {
+// Appends `units` * 10^-decimals as the shortest exact decimal ("0.25", "1", "0", "-0.0003"),
+// with std::to_chars into a stack buffer: this runs several times per move.
+void AppendUnits(std::string& out, std::int64_t units, int decimals) {
+  char buf[48];
+  char* p = buf;
+  char* const end = buf + sizeof buf;
   const std::int64_t scale = Pow10(decimals);
-  const bool negative = units < 0;
-  const std::int64_t a = negative ? -units : units;
-  std::string out = fmt::format("{}{}", negative ? "-" : "", a / scale);
-  std::int64_t frac = a % scale;
-  if (frac == 0) return out;
-  int digits = decimals;
-  while (frac % 10 == 0) {
-    frac /= 10;
-    --digits;
+  std::uint64_t a = static_cast<std::uint64_t>(units);
+  if (units < 0) {
+    *p++ = '-';
+    a = 0 - a;
   }
-  return fmt::format("{}.{:0{}}", out, frac, digits);
+  p = std::to_chars(p, end, a / static_cast<std::uint64_t>(scale)).ptr;
+  std::uint64_t frac = a % static_cast<std::uint64_t>(scale);
+  if (frac != 0) {
+    int digits = decimals;
+    while (frac % 10 == 0) {
+      frac /= 10;
+      --digits;
+    }
+    *p++ = '.';
+    char f[24];
+    const int len = static_cast<int>(std::to_chars(f, f + sizeof f, frac).ptr - f);
+    for (int i = len; i < digits; ++i) *p++ = '0';  // zero-padded to `digits`
+    p = std::copy(f, f + len, p);
+  }
+  out.append(buf, static_cast<std::size_t>(p - buf));
 }
 
-std::string FormatCoord(double mm) {
-  return FormatUnits(std::llround(mm * static_cast<double>(Pow10(kXyzDecimals))), kXyzDecimals);
+std::string FormatUnits(std::int64_t units, int decimals) {
+  std::string out;
+  AppendUnits(out, units, decimals);
+  return out;
 }
+
+std::int64_t CoordUnits(double mm) {
+  return std::llround(mm * static_cast<double>(Pow10(kXyzDecimals)));
+}
+
+std::string FormatCoord(double mm) { return FormatUnits(CoordUnits(mm), kXyzDecimals); }
 
 // Rounds a mixture (entries >= 0, any positive sum) to integer units of 10^-decimals that sum to
 // exactly 10^decimals (largest-remainder method); each entry moves by less than one unit.
-std::vector<std::int64_t> RoundMix(const std::vector<double>& mix, int decimals) {
+// Writes mix.size() values to `units`; `remainder` and `order` are scratch of that size (kept by
+// the caller, so that rounding a million moves allocates nothing).
+void RoundMix(std::span<const double> mix, int decimals, std::int64_t* units, double* remainder,
+              std::size_t* order) {
   const std::int64_t total = Pow10(decimals);
   const double sum = std::accumulate(mix.begin(), mix.end(), 0.0);
-  std::vector<std::int64_t> units(mix.size());
-  std::vector<double> remainder(mix.size());
+  const std::size_t n = mix.size();
   std::int64_t assigned = 0;
-  for (std::size_t i = 0; i < mix.size(); ++i) {
+  for (std::size_t i = 0; i < n; ++i) {
     const double scaled = mix[i] / sum * static_cast<double>(total);
     units[i] = static_cast<std::int64_t>(std::floor(scaled));
     remainder[i] = scaled - static_cast<double>(units[i]);
     assigned += units[i];
   }
-  std::vector<std::size_t> order(mix.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(),
-                   [&](std::size_t a, std::size_t b) { return remainder[a] > remainder[b]; });
+  // Indices by decreasing remainder, ties in index order (a stable insertion sort: the same
+  // order as std::stable_sort with remainder[a] > remainder[b], for a handful of entries).
+  for (std::size_t i = 0; i < n; ++i) {
+    std::size_t j = i;
+    while (j > 0 && remainder[order[j - 1]] < remainder[i]) {
+      order[j] = order[j - 1];
+      --j;
+    }
+    order[j] = i;
+  }
   // Leftover units number fewer than the entries (floors lose < 1 each); a float excess of at
   // most one unit is taken back from the smallest remainder that has a unit to give.
-  for (std::size_t k = 0; assigned < total; ++k, ++assigned) ++units[order[k % order.size()]];
-  for (std::size_t k = order.size(); assigned > total && k-- > 0;) {
+  for (std::size_t k = 0; assigned < total; ++k, ++assigned) ++units[order[k % n]];
+  for (std::size_t k = n; assigned > total && k-- > 0;) {
     if (units[order[k]] > 0) {
       --units[order[k]];
       --assigned;
     }
   }
-  return units;
 }
 
 void Validate(const Path& path, const Mixtures& commands, const std::vector<std::string>& names,
@@ -154,12 +193,14 @@ std::pair<int, int> Direction(const Path& path, std::int64_t t) {
   return {path.ColAt(t) - path.ColAt(t - 1), path.RowAt(t) - path.RowAt(t - 1)};
 }
 
-std::vector<Move> PlanMoves(const PrinterDescription& printer, const Path& path,
-                            const Mixtures& commands) {
+MovePlan PlanMoves(const PrinterDescription& printer, const Path& path,
+                   const Mixtures& commands) {
   const auto n = static_cast<std::size_t>(commands.materials);
   const double tol = printer.merge_tolerance;
-  std::vector<Move> moves;
-  std::vector<double> lo(n), hi(n), sum(n);
+  MovePlan plan;
+  plan.materials = n;
+  std::vector<double> lo(n), hi(n), sum(n), remainder(n);
+  std::vector<std::size_t> order(n);
   std::int64_t s = 0;
   while (s < path.steps()) {
     const auto first = commands.row(static_cast<std::size_t>(s));
@@ -181,14 +222,14 @@ std::vector<Move> PlanMoves(const PrinterDescription& printer, const Path& path,
         sum[i] += v;
       }
     }
-    Move m;
-    m.first = s;
-    m.count = e - s;
-    m.mix_units = RoundMix(sum, printer.mix_decimals);  // RoundMix normalises: the mean mix
-    moves.push_back(std::move(m));
+    plan.moves.push_back(Move{s, e - s});
+    plan.units.resize(plan.units.size() + n);
+    // RoundMix normalises: the mean mix.
+    RoundMix(sum, printer.mix_decimals, plan.units.data() + plan.units.size() - n,
+             remainder.data(), order.data());
     s = e;
   }
-  return moves;
+  return plan;
 }
 
 class Writer {
@@ -210,30 +251,62 @@ class Writer {
     if (code.back() != '\n') out_ += '\n';
   }
 
-  std::string Mix(const std::vector<std::int64_t>& units) const {
-    std::string s;
+  // Appends the mix: " A.. B.." (Marlin) or "f1:f2:.." (RepRapFirmware).
+  void AppendMix(std::span<const std::int64_t> units) {
     for (std::size_t i = 0; i < units.size(); ++i) {
       if (flavor_ == GcodeFlavor::kRrf) {
-        s += (i ? ":" : "") + FormatUnits(units[i], p_.mix_decimals);
+        if (i) out_ += ':';
       } else {
-        s += fmt::format(" {}{}", kMarlinLetters[i], FormatUnits(units[i], p_.mix_decimals));
+        out_ += ' ';
+        out_ += kMarlinLetters[i];
       }
+      AppendUnits(out_, units[i], p_.mix_decimals);
     }
-    return s;
   }
 
   // The line(s) that set the mix before a move, for flavours that set it on its own line.
-  void SetMix(const std::vector<std::int64_t>& units) {
+  void SetMix(std::span<const std::int64_t> units) {
     if (flavor_ == GcodeFlavor::kRrf) {
-      Line(fmt::format("M567 P{} E{}", p_.rrf_tool, Mix(units)));
+      out_ += "M567 P";
+      AppendInt(p_.rrf_tool);
+      out_ += " E";
+      AppendMix(units);
+      out_ += '\n';
     } else if (p_.marlin_mixing == MarlinMixing::kM165) {
-      Line("M165" + Mix(units));
+      out_ += "M165";
+      AppendMix(units);
+      out_ += '\n';
     } else if (p_.marlin_mixing == MarlinMixing::kM163) {
-      for (std::size_t i = 0; i < units.size(); ++i)
-        Line(fmt::format("M163 S{} P{}", i, FormatUnits(units[i], p_.mix_decimals)));
+      for (std::size_t i = 0; i < units.size(); ++i) {
+        out_ += "M163 S";
+        AppendInt(static_cast<std::int64_t>(i));
+        out_ += " P";
+        AppendUnits(out_, units[i], p_.mix_decimals);
+        out_ += '\n';
+      }
       Line("M164");
     }
   }
+
+  // One printing move: "G1 X.. Y.. E.." (and the mix, in mode g1).
+  void Move(std::int64_t x_units, std::int64_t y_units, std::int64_t e_units,
+            std::span<const std::int64_t> mix, bool with_mix) {
+    out_ += "G1 X";
+    AppendUnits(out_, x_units, kXyzDecimals);
+    out_ += " Y";
+    AppendUnits(out_, y_units, kXyzDecimals);
+    out_ += " E";
+    AppendUnits(out_, e_units, kEDecimals);
+    if (with_mix) AppendMix(mix);
+    out_ += '\n';
+  }
+
+  void AppendInt(std::int64_t v) {
+    char buf[24];
+    out_.append(buf, static_cast<std::size_t>(std::to_chars(buf, buf + sizeof buf, v).ptr - buf));
+  }
+
+  void Reserve(std::size_t bytes) { out_.reserve(bytes); }
 
   std::string& out() { return out_; }
 
@@ -265,7 +338,8 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
                        const Mixtures& commands, const std::vector<std::string>& material_names,
                        GcodeFlavor flavor) {
   Validate(path, commands, material_names, flavor);
-  const std::vector<Move> moves = PlanMoves(printer, path, commands);
+  const MovePlan plan = PlanMoves(printer, path, commands);
+  const std::vector<Move>& moves = plan.moves;
   const std::size_t n = material_names.size();
   const double pitch = printer.pixel_pitch;
   const double e_step = printer.FilamentPerStep();
@@ -291,9 +365,9 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
     const std::int64_t target = std::llround(static_cast<double>(steps_done) * e_step * e_scale);
     e_units[k] = target - printed;
     printed = target;
+    const auto mix = plan.Mix(k);
     for (std::size_t i = 0; i < n; ++i)
-      per_material[i] += static_cast<double>(e_units[k]) / e_scale *
-                         static_cast<double>(moves[k].mix_units[i]) /
+      per_material[i] += static_cast<double>(e_units[k]) / e_scale * static_cast<double>(mix[i]) /
                          static_cast<double>(mix_total);
   }
   const double length = static_cast<double>(path.steps()) * pitch;
@@ -350,17 +424,18 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
 
   const bool mix_on_g1 =
       flavor == GcodeFlavor::kMarlin && printer.marlin_mixing == MarlinMixing::kG1;
-  const std::vector<std::int64_t>* last_mix = nullptr;
+  // About 30 bytes of G1 and 8 a mix value per move: one allocation for the whole layer.
+  w.Reserve(w.out().size() + moves.size() * (32 + (mix_on_g1 ? 9 : 12) * n) + 4096);
+  std::span<const std::int64_t> last_mix;
   for (std::size_t k = 0; k < moves.size(); ++k) {
     const Move& m = moves[k];
-    if (!mix_on_g1 && (!last_mix || *last_mix != m.mix_units)) w.SetMix(m.mix_units);
-    last_mix = &m.mix_units;
+    const auto mix = plan.Mix(k);
+    if (!mix_on_g1 && (k == 0 || !std::equal(mix.begin(), mix.end(), last_mix.begin())))
+      w.SetMix(mix);
+    last_mix = mix;
     const std::int64_t last = m.first + m.count - 1;
-    std::string line =
-        fmt::format("G1 X{} Y{} E{}", FormatCoord(w.X(path.ColAt(last))),
-                    FormatCoord(w.Y(path.RowAt(last))), FormatUnits(e_units[k], kEDecimals));
-    if (mix_on_g1) line += w.Mix(m.mix_units);
-    w.Line(line);
+    w.Move(CoordUnits(w.X(path.ColAt(last))), CoordUnits(w.Y(path.RowAt(last))), e_units[k], mix,
+           mix_on_g1);
   }
 
   w.Line("; --- end_gcode ---");
