@@ -52,6 +52,22 @@ TEST(FeedRates, RoundTripIsBitExact) {
   EXPECT_EQ(0, std::memcmp(back.commands.w.data(), u.w.data(), u.w.size() * sizeof(double)));
 }
 
+TEST(FeedRates, PiecesJoinToTheWholeText) {
+  std::mt19937 rng(5);
+  const Path path = Path::Serpentine(190, 120);  // over 1 MiB of text: several pieces
+  const Mixtures u = RandomCommands(path.steps(), rng);
+  std::string joined;
+  int pieces = 0;
+  WriteFeedRatesCsv(path, u, kNames, [&](std::string_view piece) {
+    EXPECT_FALSE(piece.empty());
+    joined += piece;
+    ++pieces;
+  });
+  EXPECT_GT(pieces, 1);
+  EXPECT_EQ(joined, FeedRatesCsv(path, u, kNames));
+  EXPECT_THROW(WriteFeedRatesCsv(path, u, {"c", "m"}, [](std::string_view) {}), Error);
+}
+
 TEST(FeedRates, HeaderAndRowsFollowThePath) {
   const std::string csv = Valid(3, 2);
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "step,row,col,c,m,y");

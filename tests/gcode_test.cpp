@@ -454,6 +454,27 @@ TEST(Gcode, RejectsMovesOffTheBed) {
   ExpectError(p, path, SmoothCommands(35, 5, 0.01, 2), Names(5), "start point");
 }
 
+TEST(Gcode, LayerWrittenInPiecesEqualsTheWholeText) {
+  const Path path = Path::Serpentine(160, 150);  // jumpy: a move a step, over 1 MiB of G-code
+  const Mixtures u = JumpyCommands(static_cast<std::size_t>(path.steps()), 5, 9);
+  for (const GcodeFlavor flavor : {GcodeFlavor::kMarlin, GcodeFlavor::kRrf}) {
+    PrinterDescription p = DefaultPrinter();
+    p.bed_size.reset();
+    const GcodeLayer layer(p, path, u, Names(5), flavor);
+    std::string joined;
+    int pieces = 0;
+    layer.Write([&](std::string_view piece) {
+      joined += piece;
+      ++pieces;
+    });
+    EXPECT_GT(pieces, 1);
+    EXPECT_EQ(joined, layer.Text());
+    EXPECT_EQ(joined, WriteGcode(p, path, u, Names(5), flavor));
+  }
+  // The constructor does the checks.
+  EXPECT_THROW(GcodeLayer(DefaultPrinter(), path, u, Names(4), GcodeFlavor::kMarlin), Error);
+}
+
 TEST(Gcode, FlavourOverrideWins) {
   const Path path = Path::Serpentine(3, 3);
   const Mixtures u = SmoothCommands(9, 5, 0.01, 4);

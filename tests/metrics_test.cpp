@@ -161,6 +161,27 @@ TEST(Metrics, DeltaEMeansMatchPerPixelComputation) {
   EXPECT_NEAR(sum / (w * h), MeanDeltaE76(a, b), 1e-4);
 }
 
+TEST(Metrics, BothDeltaEMeansAtOnceAreBitIdentical) {
+  std::mt19937 rng(6);
+  const int w = 41, h = 23;
+  // Arbitrary floats, and the k / 255 values of 8-bit images (the decoding table's keys).
+  std::vector<float> a = RandomImage(w, h, rng), b = RandomImage(w, h, rng);
+  std::vector<float> a8(a.size()), b8(b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    a8[i] = static_cast<float>(static_cast<int>(a[i] * 255.0f)) / 255.0f;
+    b8[i] = static_cast<float>(static_cast<int>(b[i] * 255.0f)) / 255.0f;
+  }
+  for (const auto& [x, y] : {std::pair{&a, &b}, std::pair{&a8, &b8}, std::pair{&a8, &b}}) {
+    const MeanDeltaEs both = MeanDeltaE76And2000(*x, *y);
+    EXPECT_EQ(both.de76, MeanDeltaE76(*x, *y));
+    EXPECT_EQ(both.de2000, MeanDeltaE2000(*x, *y));
+    EXPECT_NEAR(both.de76, DirectMean(*x, *y, false), 1e-9);
+    EXPECT_NEAR(both.de2000, DirectMean(*x, *y, true), 1e-9);
+  }
+  EXPECT_EQ(MeanDeltaE76And2000(a8, a8).de2000, 0.0);
+  EXPECT_THROW(MeanDeltaE76And2000(a, std::vector<float>(3)), Error);
+}
+
 // Black against white: L* 0 against L* 100 with a* = b* = 0, so both differences are 100.
 TEST(Metrics, DeltaEBlackWhite) {
   const std::vector<float> black(8 * 3, 0.0f), white(8 * 3, 1.0f);

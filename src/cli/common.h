@@ -95,9 +95,13 @@ struct PrintedTarget {
   Scores scores;      // print vs target (ScoreImages)
   double plan_seconds = 0, simulate_seconds = 0, score_seconds = 0;
 };
-// Plans the target with a controller, simulates the print and scores it against the target.
+// Plans the target with a controller, simulates the print and, unless `score` is false (the
+// caller then calls ScoreTarget itself, e.g. while it writes the other outputs), scores it
+// against the target.
 PrintedTarget PrintTarget(const PreparedTarget& target, Controller& controller,
-                          const ControllerProgressFn& progress = {});
+                          const ControllerProgressFn& progress = {}, bool score = true);
+// Fills printed.scores and printed.score_seconds.
+void ScoreTarget(const PreparedTarget& target, PrintedTarget& printed);
 
 // Registration of each subcommand (one file each).
 void RegisterGamutCommand(CLI::App& app);

@@ -5,8 +5,11 @@
 
 #include <chrono>
 #include <cmath>
+#include <exception>
+#include <future>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "cli/common.h"
 #include "cli/progress.h"
@@ -53,7 +56,7 @@ PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut,
 }
 
 PrintedTarget PrintTarget(const PreparedTarget& t, Controller& controller,
-                          const ControllerProgressFn& progress) {
+                          const ControllerProgressFn& progress, bool score) {
   PrintedTarget p;
   auto since = Clock::now();
   p.commands = controller.Plan(t.job, progress);
@@ -62,10 +65,14 @@ PrintedTarget PrintTarget(const PreparedTarget& t, Controller& controller,
   const Canvas canvas = Simulate(*t.path, p.commands, *t.job.km, t.job.nozzle, 0, kSrgbOnly);
   p.print = QuantizeSrgb(canvas.srgb, canvas.width, canvas.height);
   p.simulate_seconds = Seconds(since);
-  since = Clock::now();
+  if (score) ScoreTarget(t, p);
+  return p;
+}
+
+void ScoreTarget(const PreparedTarget& t, PrintedTarget& p) {
+  const auto since = Clock::now();
   p.scores = ScoreImages(t.target, p.print);
   p.score_seconds = Seconds(since);
-  return p;
 }
 
 PrintResult PrintImage(const PrintArgs& a) {
@@ -102,28 +109,77 @@ PrintResult PrintImage(const PrintArgs& a) {
   // The same two stages as `fusedep eval`, so both report the same numbers.
   const PreparedTarget target = PrepareTarget(source, gamut, a.nozzle);
   stage("gamut_map");
-  const PrintedTarget p = PrintTarget(target, *controller, a.progress);
+  PrintedTarget p = PrintTarget(target, *controller, a.progress, /*score=*/false);
   stages["plan"] = p.plan_seconds;
   stages["simulate"] = p.simulate_seconds;
-  stages["metrics"] = p.score_seconds;
   since = Clock::now();
   const Path& path = *target.path;
   const Mixtures& commands = p.commands;
+
+  // Everything that can fail on the inputs is checked before anything is written, so that such a
+  // failure leaves no output: the G-code layer is validated and planned here (the feed-rate CSV
+  // has nothing left to check).
+  const GcodeLayer gcode(printer, path, commands, materials.Names(), flavor);
+  stage("gcode_plan");
+
+  // The four large outputs are independent: each is written (atomically) by its own task while
+  // this thread scores the print; metrics.json, which needs the scores, comes last. The CSV and
+  // the G-code go to their files in pieces, never whole in memory. Each task's own seconds are
+  // recorded; they overlap, so "outputs" is the wall time of the whole phase.
+  const fs::path dir = a.output;
+  {
+    std::error_code ignored;  // a failure here is reported by the writes themselves
+    fs::create_directories(dir, ignored);
+  }
+  const std::vector<std::string> names = materials.Names();
+  auto timed = [](auto&& write) {
+    return [write] {
+      const auto t0 = Clock::now();
+      write();
+      return Seconds(t0);
+    };
+  };
+  std::vector<std::pair<const char*, std::future<double>>> tasks;
+  auto launch = [&](const char* name, auto&& write) {
+    tasks.emplace_back(name, std::async(std::launch::async, timed(write)));
+  };
+  launch("write_feedrates_csv", [&] {
+    WriteTextAtomically(dir / "feedrates.csv", [&](const TextSink& sink) {
+      WriteFeedRatesCsv(path, commands, names, sink);
+    });
+  });
+  launch("write_gcode", [&] {
+    WriteTextAtomically(dir / "print.gcode", [&](const TextSink& sink) { gcode.Write(sink); });
+  });
+  launch("write_target_png", [&] { SavePng(dir / "target.png", target.target); });
+  launch("write_print_png", [&] { SavePng(dir / "print.png", p.print); });
+  std::exception_ptr failure;
+  try {
+    ScoreTarget(target, p);
+  } catch (...) {
+    failure = std::current_exception();
+  }
+  for (auto& [name, task] : tasks) {  // every task is waited for before anything is rethrown
+    try {
+      stages[name] = task.get();
+    } catch (...) {
+      if (!failure) failure = std::current_exception();
+    }
+  }
+  if (failure) std::rethrow_exception(failure);
+  stages["metrics"] = p.score_seconds;
+  stage("outputs");
+
   r.plan_seconds = p.plan_seconds;
   r.target = target.target;
-  r.print = p.print;
+  r.print = std::move(p.print);
   r.psnr = p.scores.psnr;
   r.ssim = p.scores.ssim;  // NaN (null in JSON) for prints under 11 px
   r.de76 = p.scores.de76;
   r.de2000 = p.scores.de2000;
   r.width = source.width;
   r.height = source.height;
-
-  // Everything is computed before anything is written: a failure leaves no partial output.
-  const std::string csv = FeedRatesCsv(path, commands, materials.Names());
-  const std::string gcode = WriteGcode(printer, path, commands, materials.Names(), flavor);
-  stage("csv_gcode");
-  r.seconds = Seconds(start);
+  r.seconds = Seconds(start);  // everything but writing metrics.json itself
   nlohmann::json m;
   m["image"] = a.image;
   m["controller"] = a.controller;
@@ -147,12 +203,6 @@ PrintResult PrintImage(const PrintArgs& a) {
   m["path"] = path.name();
   m["metrics_on"] = "target.png vs print.png (8-bit sRGB / 255)";
   m["fusedep_version"] = kVersion;
-
-  const fs::path dir = a.output;
-  SavePng(dir / "target.png", r.target);
-  SavePng(dir / "print.png", r.print);
-  WriteFileAtomically(dir / "feedrates.csv", csv);
-  WriteFileAtomically(dir / "print.gcode", gcode);
   WriteFileAtomically(dir / "metrics.json", m.dump(2) + "\n");
   return r;
 }

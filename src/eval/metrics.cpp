@@ -51,11 +51,37 @@ std::array<double, kSsimTaps> GaussianWindow() {
   return w;
 }
 
-// One pixel's CIELAB in double. Kept out of line so that both images of a pair go through the
-// same machine code: inlined twice, the compiler may contract the two copies differently, and
-// identical pixels would then differ by ~1e-15 instead of exactly 0.
+// sRGB decoding of the values an 8-bit image gives (k / 255.0f, k = 0..255), precomputed: the
+// metrics usually compare 8-bit images, and std::pow is most of a pixel's conversion.
+struct SrgbDecodeTable {
+  float key[256];
+  double linear[256];
+  SrgbDecodeTable() {
+    for (int k = 0; k < 256; ++k) {
+      key[k] = static_cast<float>(k) / 255.0f;  // as report.cpp's ToUnitFloat
+      linear[k] = color::SrgbToLinear(static_cast<double>(key[k]));
+    }
+  }
+};
+const SrgbDecodeTable kSrgbDecode;
+
+// color::SrgbToLinear(double(v)), exactly: from the table when v is one of its keys.
+inline double DecodeSrgb(float v) {
+  const float scaled = v * 255.0f + 0.5f;
+  if (scaled >= 0.0f && scaled < 256.0f) {  // false for NaN
+    const int k = static_cast<int>(scaled);
+    if (kSrgbDecode.key[k] == v) return kSrgbDecode.linear[k];
+  }
+  return color::SrgbToLinear(static_cast<double>(v));
+}
+
+// One pixel's CIELAB in double: color::SrgbToLab of the pixel, bit for bit (the same decoding,
+// then the same color::LinearToLab). Kept out of line so that both images of a pair go through
+// the same machine code: inlined twice, the compiler may contract the two copies differently,
+// and identical pixels would then differ by ~1e-15 instead of exactly 0.
 [[gnu::noinline]] color::Vec3<double> PixelLab(const float* rgb) {
-  return color::SrgbToLab(color::Vec3<double>{rgb[0], rgb[1], rgb[2]});
+  return color::LinearToLab(
+      color::Vec3<double>{DecodeSrgb(rgb[0]), DecodeSrgb(rgb[1]), DecodeSrgb(rgb[2])});
 }
 
 // Per-pixel Lab differences in double, written to out[pixel] (parallel over pixels).
@@ -173,6 +199,23 @@ double MeanDeltaE2000(std::span<const float> a, std::span<const float> b) {
   return MeanLabDifference("mean CIEDE2000", a, b, [](const auto& la, const auto& lb) {
     return color::DeltaE2000(la, lb);
   });
+}
+
+MeanDeltaEs MeanDeltaE76And2000(std::span<const float> a, std::span<const float> b) {
+  CheckRgbPair("mean CIEDE76 and CIEDE2000", a, b);
+  const auto pixels = static_cast<std::int64_t>(a.size() / 3);
+  std::vector<double> d76(static_cast<std::size_t>(pixels)), d2000(d76.size());
+#pragma omp parallel for schedule(static)
+  for (std::int64_t p = 0; p < pixels; ++p) {
+    const color::Vec3<double> la = PixelLab(a.data() + 3 * p), lb = PixelLab(b.data() + 3 * p);
+    d76[static_cast<std::size_t>(p)] = color::DeltaE76(la, lb);
+    d2000[static_cast<std::size_t>(p)] = color::DeltaE2000(la, lb);
+  }
+  // Summed in pixel order, as MeanLabDifference does: the same bits for any thread count.
+  MeanDeltaEs out;
+  out.de76 = std::accumulate(d76.begin(), d76.end(), 0.0) / static_cast<double>(pixels);
+  out.de2000 = std::accumulate(d2000.begin(), d2000.end(), 0.0) / static_cast<double>(pixels);
+  return out;
 }
 
 std::vector<float> DeltaE76Map(std::span<const float> a, std::span<const float> b) {

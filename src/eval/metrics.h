@@ -39,6 +39,14 @@ double Ssim(std::span<const float> a, std::span<const float> b, int width, int h
 double MeanDeltaE76(std::span<const float> a, std::span<const float> b);
 double MeanDeltaE2000(std::span<const float> a, std::span<const float> b);
 
+// Both means at once, each pixel converted to CIELAB once: the same values as MeanDeltaE76 and
+// MeanDeltaE2000, bit for bit, in about half their time. Same errors.
+struct MeanDeltaEs {
+  double de76 = 0;
+  double de2000 = 0;
+};
+MeanDeltaEs MeanDeltaE76And2000(std::span<const float> a, std::span<const float> b);
+
 // Per-pixel CIEDE76, one value per pixel in the order of the input (row-major for an image).
 std::vector<float> DeltaE76Map(std::span<const float> a, std::span<const float> b);
 

@@ -116,8 +116,9 @@ Scores ScoreImages(const Image& target, const Image& print) {
   s.ssim = target.width >= kSsimWindow && target.height >= kSsimWindow
                ? Ssim(t, p, target.width, target.height)
                : kNaN;
-  s.de76 = MeanDeltaE76(t, p);
-  s.de2000 = MeanDeltaE2000(t, p);
+  const MeanDeltaEs de = MeanDeltaE76And2000(t, p);
+  s.de76 = de.de76;
+  s.de2000 = de.de2000;
   return s;
 }
 

@@ -46,18 +46,28 @@ bool ParseNumber(std::string_view s, T& v) {
 
 std::string FeedRatesCsv(const Path& path, const Mixtures& commands,
                          const std::vector<std::string>& materials) {
+  std::string out;
+  out.reserve(commands.rows() * static_cast<std::size_t>(16 + 20 * commands.materials) + 256);
+  WriteFeedRatesCsv(path, commands, materials, [&out](std::string_view piece) { out += piece; });
+  return out;
+}
+
+void WriteFeedRatesCsv(const Path& path, const Mixtures& commands,
+                       const std::vector<std::string>& materials, const TextSink& sink) {
   const int n = commands.materials;
   if (static_cast<std::int64_t>(commands.rows()) != path.steps() ||
       n != static_cast<int>(materials.size()))
     throw Error("feed rates: commands do not match the path or the material names");
+  constexpr std::size_t kPiece = std::size_t{1} << 20;
   std::string out = "step,row,col";
   for (const auto& m : materials) out += "," + m;
   out += "\n";
-  out.reserve(out.size() + commands.rows() * (16 + 20 * n));
   // Each row is formatted into a stack-sized buffer (integers by std::to_chars, doubles by fmt's
-  // shortest round-trip form, the format compiled once) and appended: no per-row allocation.
+  // shortest round-trip form, the format compiled once) and appended to a piece that is handed
+  // on when full: no per-row allocation, and the piece stays in cache.
   // A row is at most 3 integers of 20 digits and n doubles of 24 characters, plus separators.
   std::vector<char> row(static_cast<std::size_t>(3 * 21 + 25 * n + 1));
+  out.reserve(kPiece + row.size());
   char* const end = row.data() + row.size();
   for (std::int64_t s = 0; s < path.steps(); ++s) {
     char* p = std::to_chars(row.data(), end, s).ptr;
@@ -71,8 +81,12 @@ std::string FeedRatesCsv(const Path& path, const Mixtures& commands,
     }
     *p++ = '\n';
     out.append(row.data(), static_cast<std::size_t>(p - row.data()));
+    if (out.size() >= kPiece) {
+      sink(out);
+      out.clear();
+    }
   }
-  return out;
+  if (!out.empty()) sink(out);
 }
 
 FeedRates ParseFeedRates(const std::string& text, const std::string& origin, int width,

@@ -7,6 +7,7 @@
 
 #include "color/mixture.h"
 #include "print/path.h"
+#include "util/files.h"
 
 namespace fusedep {
 
@@ -21,6 +22,11 @@ struct FeedRates {
 // of the file repeats the one that produced it bit for bit.
 std::string FeedRatesCsv(const Path& path, const Mixtures& commands,
                          const std::vector<std::string>& materials);
+
+// The same text, handed to `sink` in pieces of about 1 MiB (for writing a large file without
+// holding it in memory). Throws Error, before the first piece, as FeedRatesCsv does.
+void WriteFeedRatesCsv(const Path& path, const Mixtures& commands,
+                       const std::vector<std::string>& materials, const TextSink& sink);
 
 // Parses and validates: the header names step,row,col and the materials; every row has that
 // many fields, consecutive steps from 0, (row, col) equal to the serpentine path's pixel for

@@ -11,6 +11,8 @@
 #include <span>
 #include <string_view>
 
+#include <memory>
+
 #include "fusedep/version.h"
 #include "util/error.h"
 
@@ -329,17 +331,26 @@ void CheckBed(const PrinterDescription& p, double x, double y, const char* what)
 
 }  // namespace
 
-std::string WriteGcode(const PrinterDescription& printer, const Path& path,
-                       const Mixtures& commands, const std::vector<std::string>& material_names) {
-  return WriteGcode(printer, path, commands, material_names, printer.flavor);
-}
+struct GcodeLayer::Impl {
+  const PrinterDescription& printer;
+  const Path& path;
+  std::vector<std::string> names;
+  GcodeFlavor flavor;
+  MovePlan plan;
+  std::vector<std::int64_t> e_units;  // printed E per move, in units of 10^-kEDecimals
+  std::vector<double> per_material;   // filament per material, mm
+  std::int64_t printed = 0;           // total printed E, units
+  double start_x = 0, start_y = 0;
+};
 
-std::string WriteGcode(const PrinterDescription& printer, const Path& path,
+GcodeLayer::GcodeLayer(const PrinterDescription& printer, const Path& path,
                        const Mixtures& commands, const std::vector<std::string>& material_names,
                        GcodeFlavor flavor) {
   Validate(path, commands, material_names, flavor);
-  const MovePlan plan = PlanMoves(printer, path, commands);
-  const std::vector<Move>& moves = plan.moves;
+  impl_ = std::make_unique<Impl>(Impl{printer, path, material_names, flavor,
+                                      PlanMoves(printer, path, commands), {}, {}, 0, 0, 0});
+  Impl& d = *impl_;
+  const std::vector<Move>& moves = d.plan.moves;
   const std::size_t n = material_names.size();
   const double pitch = printer.pixel_pitch;
   const double e_step = printer.FilamentPerStep();
@@ -348,30 +359,57 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
 
   Writer w(printer, path, flavor);
   const auto [dx, dy_row] = Direction(path, 0);
-  const double start_x = w.X(path.ColAt(0)) - dx * pitch;
-  const double start_y = w.Y(path.RowAt(0)) + dy_row * pitch;  // rows grow towards -y
-  CheckBed(printer, start_x, start_y, "start point");
+  d.start_x = w.X(path.ColAt(0)) - dx * pitch;
+  d.start_y = w.Y(path.RowAt(0)) + dy_row * pitch;  // rows grow towards -y
+  CheckBed(printer, d.start_x, d.start_y, "start point");
   for (const Move& m : moves) {
     const std::int64_t last = m.first + m.count - 1;
     CheckBed(printer, w.X(path.ColAt(last)), w.Y(path.RowAt(last)), "move end");
   }
 
   // Printed E per move: differences of the rounded running total (no drift over many moves).
-  std::vector<std::int64_t> e_units(moves.size());
-  std::vector<double> per_material(n, 0.0);
-  std::int64_t printed = 0, steps_done = 0;
+  d.e_units.resize(moves.size());
+  d.per_material.assign(n, 0.0);
+  std::int64_t steps_done = 0;
   for (std::size_t k = 0; k < moves.size(); ++k) {
     steps_done += moves[k].count;
     const std::int64_t target = std::llround(static_cast<double>(steps_done) * e_step * e_scale);
-    e_units[k] = target - printed;
-    printed = target;
-    const auto mix = plan.Mix(k);
+    d.e_units[k] = target - d.printed;
+    d.printed = target;
+    const auto mix = d.plan.Mix(k);
     for (std::size_t i = 0; i < n; ++i)
-      per_material[i] += static_cast<double>(e_units[k]) / e_scale * static_cast<double>(mix[i]) /
-                         static_cast<double>(mix_total);
+      d.per_material[i] += static_cast<double>(d.e_units[k]) / e_scale *
+                           static_cast<double>(mix[i]) / static_cast<double>(mix_total);
   }
+}
+
+GcodeLayer::~GcodeLayer() = default;
+GcodeLayer::GcodeLayer(GcodeLayer&&) noexcept = default;
+GcodeLayer& GcodeLayer::operator=(GcodeLayer&&) noexcept = default;
+
+std::string GcodeLayer::Text() const {
+  std::string out;
+  Write([&out](std::string_view piece) { out += piece; });
+  return out;
+}
+
+void GcodeLayer::Write(const TextSink& sink) const {
+  const Impl& d = *impl_;
+  const PrinterDescription& printer = d.printer;
+  const Path& path = d.path;
+  const GcodeFlavor flavor = d.flavor;
+  const std::vector<std::string>& material_names = d.names;
+  const std::vector<Move>& moves = d.plan.moves;
+  const MovePlan& plan = d.plan;
+  const std::vector<std::int64_t>& e_units = d.e_units;
+  const std::vector<double>& per_material = d.per_material;
+  const std::int64_t printed = d.printed;
+  const double start_x = d.start_x, start_y = d.start_y;
+  const std::size_t n = material_names.size();
+  const double pitch = printer.pixel_pitch;
   const double length = static_cast<double>(path.steps()) * pitch;
   const double volume = length * printer.line_width * printer.layer_height;
+  Writer w(printer, path, flavor);
 
   // Header.
   w.Line(fmt::format("; fusedep {}: one layer of a mixing-printer image", kVersion));
@@ -424,8 +462,9 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
 
   const bool mix_on_g1 =
       flavor == GcodeFlavor::kMarlin && printer.marlin_mixing == MarlinMixing::kG1;
-  // About 30 bytes of G1 and 8 a mix value per move: one allocation for the whole layer.
-  w.Reserve(w.out().size() + moves.size() * (32 + (mix_on_g1 ? 9 : 12) * n) + 4096);
+  // Handed on in pieces of about 1 MiB, so that the layer (tens of MB) never sits in memory.
+  constexpr std::size_t kPiece = std::size_t{1} << 20;
+  w.Reserve(kPiece + 4096);
   std::span<const std::int64_t> last_mix;
   for (std::size_t k = 0; k < moves.size(); ++k) {
     const Move& m = moves[k];
@@ -436,11 +475,26 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
     const std::int64_t last = m.first + m.count - 1;
     w.Move(CoordUnits(w.X(path.ColAt(last))), CoordUnits(w.Y(path.RowAt(last))), e_units[k], mix,
            mix_on_g1);
+    if (w.out().size() >= kPiece) {
+      sink(w.out());
+      w.out().clear();
+    }
   }
 
   w.Line("; --- end_gcode ---");
   w.Block(printer.end_gcode.For(flavor));
-  return std::move(w.out());
+  sink(w.out());
+}
+
+std::string WriteGcode(const PrinterDescription& printer, const Path& path,
+                       const Mixtures& commands, const std::vector<std::string>& material_names) {
+  return WriteGcode(printer, path, commands, material_names, printer.flavor);
+}
+
+std::string WriteGcode(const PrinterDescription& printer, const Path& path,
+                       const Mixtures& commands, const std::vector<std::string>& material_names,
+                       GcodeFlavor flavor) {
+  return GcodeLayer(printer, path, commands, material_names, flavor).Text();
 }
 
 }  // namespace fusedep

@@ -41,12 +41,14 @@
 // all factors; otherwise the mix is re-sent only when its printed value changes between moves.
 // Lines stay short (Marlin's default command buffer is 96 characters): F is set on its own line.
 #pragma once
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "color/mixture.h"
 #include "print/path.h"
 #include "print/printer.h"
+#include "util/files.h"
 
 namespace fusedep {
 
@@ -63,5 +65,26 @@ std::string WriteGcode(const PrinterDescription& printer, const Path& path,
 std::string WriteGcode(const PrinterDescription& printer, const Path& path,
                        const Mixtures& commands, const std::vector<std::string>& material_names,
                        GcodeFlavor flavor);
+
+// The same in two stages, for writing a large layer straight to a file: the constructor does
+// every check WriteGcode does (throwing the same errors) and plans the moves; Write then cannot
+// fail (except in the sink) and hands the text to `sink` in pieces of about 1 MiB. The printer
+// and path must outlive the layer (it keeps references); the commands are not needed after
+// construction.
+class GcodeLayer {
+ public:
+  GcodeLayer(const PrinterDescription& printer, const Path& path, const Mixtures& commands,
+             const std::vector<std::string>& material_names, GcodeFlavor flavor);
+  ~GcodeLayer();
+  GcodeLayer(GcodeLayer&&) noexcept;
+  GcodeLayer& operator=(GcodeLayer&&) noexcept;
+
+  void Write(const TextSink& sink) const;
+  std::string Text() const;  // the whole text, as WriteGcode returns it
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace fusedep

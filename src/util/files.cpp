@@ -57,6 +57,20 @@ void WriteFileAtomically(const fs::path& path, std::string_view content) {
   });
 }
 
+void WriteTextAtomically(const fs::path& path,
+                         const std::function<void(const TextSink& sink)>& produce) {
+  WriteAtomically(path, [&](const fs::path& tmp) {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw Error(fmt::format("{}: cannot open for writing", path.string()));
+    produce([&](std::string_view piece) {
+      out.write(piece.data(), static_cast<std::streamsize>(piece.size()));
+      if (!out) throw Error(fmt::format("{}: write failed (disk full?)", path.string()));
+    });
+    out.close();
+    if (!out) throw Error(fmt::format("{}: write failed (disk full?)", path.string()));
+  });
+}
+
 #ifndef FUSEDEP_DATA_DIR
 #define FUSEDEP_DATA_DIR ""
 #endif

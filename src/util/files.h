@@ -20,6 +20,16 @@ void WriteAtomically(const std::filesystem::path& path,
 // Same, for content already in memory.
 void WriteFileAtomically(const std::filesystem::path& path, std::string_view content);
 
+// Receives text in successive pieces (a file being written, a string being built). A piece is
+// valid only during the call.
+using TextSink = std::function<void(std::string_view piece)>;
+
+// Like WriteFileAtomically for text produced in pieces: `produce` is called once with a sink that
+// appends to the temporary file, so large outputs never sit in memory whole. On any exception
+// (from `produce` or the file) the temporary file is removed and `path` is left untouched.
+void WriteTextAtomically(const std::filesystem::path& path,
+                         const std::function<void(const TextSink& sink)>& produce);
+
 // 64-bit FNV-1a hash of bytes (a cache key, not a cryptographic digest).
 std::uint64_t Fnv1a64(std::string_view bytes, std::uint64_t seed = 0xcbf29ce484222325ull);
 
