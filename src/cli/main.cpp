@@ -3,12 +3,33 @@
 
 #include <CLI/CLI.hpp>
 #include <exception>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include "cli/common.h"
 #include "fusedep/version.h"
 #include "util/error.h"
 
+namespace {
+
+// A command handles a few large arrays (a 1000 x 1000 print: several of 12 to 40 MB), made and
+// dropped stage after stage. glibc serves blocks above 32 MB by mmap and returns them to the
+// kernel on free, so each new one is page-faulted in afresh (a third of `print`'s CPU time on the
+// VM this was measured on). Serving them from the heap and keeping freed memory there lets later
+// stages reuse pages already mapped. Peak memory stays that of the largest live set plus
+// fragmentation; the memory goes back to the system when the process ends.
+void KeepFreedMemoryForReuse() {
+#if defined(__GLIBC__)
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+#endif
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  KeepFreedMemoryForReuse();
   CLI::App app{
       "fusedep: plans, simulates and scores the feed rates of a fused (mixing) multi-material "
       "3D-printing nozzle, and writes G-code for it."};
