@@ -50,7 +50,7 @@ PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut,
   t.job.km = &km;
   t.job.nozzle = nozzle;
   t.job.target_lab = t.path->ToPathOrder(mapped.lab, 3);
-  t.job.inverse = Mixtures(static_cast<std::size_t>(t.path->steps()), km.materials());
+  t.job.inverse.materials = km.materials();
   t.job.inverse.w = t.path->ToPathOrder(mapped.mixtures.w, km.materials());
   return t;
 }
@@ -98,7 +98,7 @@ PrintResult PrintImage(const PrintArgs& a) {
   }
 
   nlohmann::json stages;  // wall seconds of each stage, for metrics.json
-  auto since = Clock::now();
+  auto since = start;     // "load" covers reading the image, materials and printer files
   auto stage = [&stages, &since](const char* name) {
     stages[name] = Seconds(since);
     since = Clock::now();
