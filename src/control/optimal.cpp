@@ -20,6 +20,7 @@
 #include <utility>
 
 #include "color/color_space.h"
+#include "print/nozzle_kernel.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -783,29 +784,17 @@ class GaussNewtonSolver {
 };
 
 // Calls f(std::integral_constant<int, K>) with K = materials, 2 to kMaxMaterials.
+// (The chamber steps in this file are written out as keep * state + xi * command, the arithmetic
+// of nozzle_kernel::Mix; calling Mix itself here was measured to change how GCC contracts some of
+// them into FMAs, and so the optimum's last bits, so they stay inline.)
 template <class F>
 decltype(auto) DispatchMaterials(int materials, F&& f) {
-  switch (materials) {
-    case 2:
-      return f(std::integral_constant<int, 2>{});
-    case 3:
-      return f(std::integral_constant<int, 3>{});
-    case 4:
-      return f(std::integral_constant<int, 4>{});
-    case 5:
-      return f(std::integral_constant<int, 5>{});
-    case 6:
-      return f(std::integral_constant<int, 6>{});
-    case 7:
-      return f(std::integral_constant<int, 7>{});
-    case 8:
-      return f(std::integral_constant<int, 8>{});
-    default:
-      throw Error(fmt::format("optimal controller: {} materials is not supported (2 to {})",
-                              materials, kMaxMaterials));
-  }
+  using Result = decltype(f(std::integral_constant<int, 2>{}));
+  return nozzle_kernel::DispatchMaterials<2>(materials, f, [materials]() -> Result {
+    throw Error(fmt::format("optimal controller: {} materials is not supported (2 to {})",
+                            materials, kMaxMaterials));
+  });
 }
-static_assert(kMaxMaterials == 8, "DispatchMaterials covers 2..8 materials");
 
 // The path-level problem in its zero-delay form.
 struct PathProblem {

@@ -7,11 +7,10 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <numeric>
 #include <span>
 #include <string_view>
-
-#include <memory>
 
 #include "fusedep/version.h"
 #include "util/error.h"
@@ -195,8 +194,7 @@ std::pair<int, int> Direction(const Path& path, std::int64_t t) {
   return {path.ColAt(t) - path.ColAt(t - 1), path.RowAt(t) - path.RowAt(t - 1)};
 }
 
-MovePlan PlanMoves(const PrinterDescription& printer, const Path& path,
-                   const Mixtures& commands) {
+MovePlan PlanMoves(const PrinterDescription& printer, const Path& path, const Mixtures& commands) {
   const auto n = static_cast<std::size_t>(commands.materials);
   const double tol = printer.merge_tolerance;
   MovePlan plan;
@@ -227,8 +225,8 @@ MovePlan PlanMoves(const PrinterDescription& printer, const Path& path,
     plan.moves.push_back(Move{s, e - s});
     plan.units.resize(plan.units.size() + n);
     // RoundMix normalises: the mean mix.
-    RoundMix(sum, printer.mix_decimals, plan.units.data() + plan.units.size() - n,
-             remainder.data(), order.data());
+    RoundMix(sum, printer.mix_decimals, plan.units.data() + plan.units.size() - n, remainder.data(),
+             order.data());
     s = e;
   }
   return plan;
@@ -347,8 +345,8 @@ GcodeLayer::GcodeLayer(const PrinterDescription& printer, const Path& path,
                        const Mixtures& commands, const std::vector<std::string>& material_names,
                        GcodeFlavor flavor) {
   Validate(path, commands, material_names, flavor);
-  impl_ = std::make_unique<Impl>(Impl{printer, path, material_names, flavor,
-                                      PlanMoves(printer, path, commands), {}, {}, 0, 0, 0});
+  impl_ = std::make_unique<Impl>(Impl{
+      printer, path, material_names, flavor, PlanMoves(printer, path, commands), {}, {}, 0, 0, 0});
   Impl& d = *impl_;
   const std::vector<Move>& moves = d.plan.moves;
   const std::size_t n = material_names.size();

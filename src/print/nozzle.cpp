@@ -10,6 +10,7 @@
 #include <type_traits>
 #include <utility>
 
+#include "print/nozzle_kernel.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -18,40 +19,15 @@ namespace {
 // Tolerance on the sum of a user-given default mixture.
 constexpr double kSumTolerance = 1e-6;
 
-// Calls f(std::integral_constant<int, K>) with K = materials for the common small counts, so
-// the per-step loop over materials has a compile-time length, and K = 0 (runtime length)
-// otherwise. Batch and streaming code both go through here, so they run the same kernel.
+using nozzle_kernel::MixRow;
+
+// The batch kernels with a compile-time number of materials for 1 to kMaxMaterials, a runtime
+// length (kN = 0) otherwise. Batch and streaming code both go through here, so they run the same
+// kernel.
 template <class F>
 decltype(auto) DispatchMaterials(int materials, F&& f) {
-  switch (materials) {
-    case 1:
-      return f(std::integral_constant<int, 1>{});
-    case 2:
-      return f(std::integral_constant<int, 2>{});
-    case 3:
-      return f(std::integral_constant<int, 3>{});
-    case 4:
-      return f(std::integral_constant<int, 4>{});
-    case 5:
-      return f(std::integral_constant<int, 5>{});
-    case 6:
-      return f(std::integral_constant<int, 6>{});
-    case 7:
-      return f(std::integral_constant<int, 7>{});
-    case 8:
-      return f(std::integral_constant<int, 8>{});
-    default:
-      return f(std::integral_constant<int, 0>{});
-  }
-}
-
-// One step of the recursion: out = keep * prev + xi * src, over n (= kN when kN > 0) values.
-// The single definition of the arithmetic, shared by NozzleForward and NozzleState::Step.
-template <class T, int kN>
-inline void MixRow(const T* __restrict prev, const T* __restrict src, T* __restrict out, int n,
-                   T keep, T xi) {
-  const int count = kN > 0 ? kN : n;
-  for (int i = 0; i < count; ++i) out[i] = keep * prev[i] + xi * src[i];
+  return nozzle_kernel::DispatchMaterials(materials, f,
+                                          [&] { return f(std::integral_constant<int, 0>{}); });
 }
 
 template <class T, int kN>

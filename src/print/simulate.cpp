@@ -14,6 +14,7 @@
 #include <utility>
 
 #include "color/color_space.h"
+#include "print/nozzle_kernel.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -115,32 +116,17 @@ void ColorRows(const KubelkaMunk& km, const double* w, std::size_t rows, double*
 // the nozzle's per-step loop has a compile-time length.
 template <class F>
 void DispatchMaterials(int materials, F&& f) {
-  switch (materials) {
-    case 2:
-      return f(std::integral_constant<int, 2>{});
-    case 3:
-      return f(std::integral_constant<int, 3>{});
-    case 4:
-      return f(std::integral_constant<int, 4>{});
-    case 5:
-      return f(std::integral_constant<int, 5>{});
-    case 6:
-      return f(std::integral_constant<int, 6>{});
-    case 7:
-      return f(std::integral_constant<int, 7>{});
-    case 8:
-      return f(std::integral_constant<int, 8>{});
-    default:
-      throw Error(fmt::format("simulate: {} materials is not supported (2 to {})", materials,
-                              kMaxMaterials));
-  }
+  nozzle_kernel::DispatchMaterials<2>(materials, f, [materials] {
+    throw Error(
+        fmt::format("simulate: {} materials is not supported (2 to {})", materials, kMaxMaterials));
+  });
 }
 
 // The nozzle recursion over steps [begin, end), starting from the chamber `state` (the mixture
 // deposited at begin - 1), which it leaves at the mixture deposited at end - 1. Writes the row
 // deposited at step t to m + (t - begin) * kN when m is non-null. The step is written exactly as
-// in NozzleForward (out = keep * prev + xi * src, the command `delay` steps back or the default
-// mixture before step `delay`), so both produce the same bits.
+// in NozzleForward (nozzle_kernel::MixRow of the previous chamber and the command `delay` steps
+// back, or the default mixture before step `delay`), so both produce the same bits.
 template <int kN>
 void NozzleRange(std::int64_t begin, std::int64_t end, int delay, double keep, double xi,
                  const double* def, const double* u, double* state, double* m) {
@@ -149,7 +135,7 @@ void NozzleRange(std::int64_t begin, std::int64_t end, int delay, double keep, d
   for (std::int64_t t = begin; t < end; ++t) {
     const double* src = t < delay ? def : u + (t - delay) * kN;
     double out[kN];
-    for (int i = 0; i < kN; ++i) out[i] = keep * prev[i] + xi * src[i];
+    nozzle_kernel::MixRow<double, kN>(prev, src, out, kN, keep, xi);
     for (int i = 0; i < kN; ++i) prev[i] = out[i];
     if (m)
       for (int i = 0; i < kN; ++i) m[(t - begin) * kN + i] = out[i];

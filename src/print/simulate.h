@@ -66,8 +66,7 @@ Canvas Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& k
 // The same into an existing canvas, reusing its buffers when the sizes match (no allocation, no
 // page faults: the form for repeated simulation, e.g. benchmarks and training loops).
 void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
-              const NozzleParams& nozzle, Canvas& canvas, int threads = 0,
-              CanvasParts parts = {});
+              const NozzleParams& nozzle, Canvas& canvas, int threads = 0, CanvasParts parts = {});
 
 // The colours of `rows` mixtures (w: rows x N, row-major) as float sRGB and CIELAB (rows x 3
 // each, in the order of the input), with exactly the arithmetic Simulate uses. Either output may
