@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_support.h"
 #include "color/color_space.h"
 #include "color/gamut.h"
 #include "color/kubelka_munk.h"
@@ -33,24 +34,15 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-const Materials& DefaultMaterials() {
-  static const Materials m = LoadMaterials(DefaultMaterialsPath());
-  return m;
-}
+using bench::DefaultKm;
+using bench::DefaultMaterials;
+using bench::kMiB;
+using bench::MaxRssBytes;
+using bench::PeakRssBytes;
+using bench::ResetPeakRss;
 
-const KubelkaMunk& DefaultKm() {
-  static const KubelkaMunk km(DefaultMaterials());
-  return km;
-}
-
-// The table for the default materials and options, from the cache (built there if absent).
-const GamutMap& DefaultGamut() {
-  static const GamutMap map = [] {
-    omp_set_num_threads(2);
-    return GamutMap::LoadOrBuild(DefaultMaterials(), GamutOptions{}, DefaultCacheDir());
-  }();
-  return map;
-}
+// The table for the default materials and options (built with 2 threads if not cached).
+const GamutMap& DefaultGamut() { return bench::DefaultGamut(2); }
 
 // `rows` mixtures, uniform on the simplex (normalised exponentials), a quarter of them with one
 // material zeroed so that faces of the simplex are covered too; fixed seed.
@@ -73,13 +65,7 @@ std::vector<T> RandomMixtures(std::size_t rows, int n, unsigned seed = 1) {
 
 // The 1000 px wide photo.
 const Image& Photo() {
-  static const Image image = [] {
-    const char* env = std::getenv("FUSEDEP_BENCH_IMAGE");
-    const std::filesystem::path path =
-        env && *env ? std::filesystem::path(env)
-                    : DefaultMaterialsPath().parent_path().parent_path() / "samples/astronaut.png";
-    return ResizeToWidth(LoadImage(path), 1000);
-  }();
+  static const Image image = bench::Photo(1000);
   return image;
 }
 
@@ -126,33 +112,6 @@ void ReportAgainst(benchmark::State& state, const std::string& key, double rate)
   const auto it = BaselineRates().find(key);
   if (it != BaselineRates().end()) state.counters["x_baseline"] = rate / it->second;
 }
-
-// Peak resident set size in bytes: VmHWM of /proc/self/status (resettable), else ru_maxrss.
-double PeakRssBytes() {
-  std::ifstream status("/proc/self/status");
-  std::string line;
-  while (std::getline(status, line))
-    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) * 1024.0;  // kB
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_maxrss) * 1024.0;
-}
-
-double MaxRssBytes() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_maxrss) * 1024.0;  // Linux reports kB
-}
-
-// Resets VmHWM to the current RSS (Linux >= 4.0); returns false where that is not possible.
-bool ResetPeakRss() {
-  std::ofstream f("/proc/self/clear_refs");
-  f << "5";
-  f.flush();
-  return static_cast<bool>(f);
-}
-
-constexpr double kMiB = 1024.0 * 1024.0;
 
 std::size_t UniqueColours(const Image& img) {
   std::vector<std::uint32_t> keys(img.Pixels());

@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_support.h"
 #include "color/gamut.h"
 #include "color/kubelka_munk.h"
 #include "color/materials.h"
@@ -45,30 +46,17 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 constexpr int kSide = 1000;
-constexpr double kMiB = 1024.0 * 1024.0;
 
-const Materials& DefaultMaterials() {
-  static const Materials m = LoadMaterials(DefaultMaterialsPath());
-  return m;
-}
-
-const KubelkaMunk& DefaultKm() {
-  static const KubelkaMunk km(DefaultMaterials());
-  return km;
-}
-
-const GamutMap& DefaultGamut() {
-  static const GamutMap map =
-      GamutMap::LoadOrBuild(DefaultMaterials(), GamutOptions{}, DefaultCacheDir());
-  return map;
-}
+using bench::DefaultGamut;
+using bench::DefaultKm;
+using bench::kMiB;
+using bench::PeakRssBytes;
+using bench::ResetPeakRss;
 
 fs::path SampleDir() { return DataFile("samples"); }
 
 Image PhotoImage() {
-  const char* env = std::getenv("FUSEDEP_BENCH_IMAGE");
-  const fs::path file = env ? fs::path(env) : SampleDir() / "astronaut.png";
-  Image img = ResizeToWidth(LoadImage(file), kSide);
+  Image img = bench::Photo(kSide);
   img.height = std::min(img.height, kSide);  // square: rows beyond 1000 dropped
   img.rgb.resize(img.Pixels() * 3);
   return img;
@@ -129,21 +117,6 @@ Print& GetPrint(int which) {
 }
 
 const char* ImageName(int which) { return which == 0 ? "photo" : "mosaic"; }
-
-double PeakRssBytes() {
-  std::ifstream status("/proc/self/status");
-  std::string line;
-  while (std::getline(status, line))
-    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) * 1024.0;  // kB
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_maxrss) * 1024.0;
-}
-
-void ResetPeakRss() {
-  std::ofstream f("/proc/self/clear_refs");
-  f << "5";
-}
 
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();

@@ -2,7 +2,6 @@
 #include "control/controller.h"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -17,6 +16,7 @@
 #include "color/materials.h"
 #include "eval/metrics.h"
 #include "print/simulate.h"
+#include "support/small_gamut.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -25,58 +25,32 @@ namespace {
 namespace fs = std::filesystem;
 
 // A job from a bundled sample at `width` px, with its path kept alive alongside.
-struct SampleJob {
-  GamutMapped mapped;
-  Path path = Path::Serpentine(1, 1);
-  Job job;
-};
+using SampleJob = testing::MappedJob;
 
 class ControllerTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    materials_ = new Materials(LoadMaterials(DefaultMaterialsPath()));
-    km_ = new KubelkaMunk(*materials_);
-    cache_dir_ = new fs::path(fs::temp_directory_path() /
-                              ("fusedep-controller-test-" + std::to_string(::getpid()) + "-" +
-                               std::to_string(std::random_device{}())));
-    GamutOptions options;
-    options.grid = 17;  // small for test speed; the default is 33
-    gamut_ = new GamutMap(GamutMap::LoadOrBuild(*materials_, options, *cache_dir_));
+    small_ = new testing::SmallGamut;
+    materials_ = &small_->materials();
+    km_ = &small_->km();
+    gamut_ = &small_->gamut();
   }
-  static void TearDownTestSuite() {
-    std::error_code ec;
-    fs::remove_all(*cache_dir_, ec);
-    delete gamut_;
-    delete cache_dir_;
-    delete km_;
-    delete materials_;
-  }
+  static void TearDownTestSuite() { delete small_; }
 
   static std::unique_ptr<SampleJob> Sample(const std::string& name, int width,
                                            const NozzleParams& nozzle = {}) {
-    auto s = std::make_unique<SampleJob>();
-    const Image image = ResizeToWidth(
-        LoadImage(fs::path(FUSEDEP_SOURCE_DIR) / "data/samples" / (name + ".png")), width);
-    s->mapped = gamut_->Map(image);
-    s->path = Path::Serpentine(s->mapped.width, s->mapped.height);
-    s->job.path = &s->path;
-    s->job.km = km_;
-    s->job.nozzle = nozzle;
-    s->job.target_lab = s->path.ToPathOrder(s->mapped.lab, 3);
-    s->job.inverse.materials = km_->materials();
-    s->job.inverse.w = s->path.ToPathOrder(s->mapped.mixtures.w, km_->materials());
-    return s;
+    return testing::MapJob(*gamut_, *km_, testing::SampleImage(name, width), nozzle);
   }
 
-  static Materials* materials_;
-  static KubelkaMunk* km_;
-  static fs::path* cache_dir_;
-  static GamutMap* gamut_;
+  static testing::SmallGamut* small_;
+  static const Materials* materials_;
+  static const KubelkaMunk* km_;
+  static const GamutMap* gamut_;
 };
-Materials* ControllerTest::materials_ = nullptr;
-KubelkaMunk* ControllerTest::km_ = nullptr;
-fs::path* ControllerTest::cache_dir_ = nullptr;
-GamutMap* ControllerTest::gamut_ = nullptr;
+testing::SmallGamut* ControllerTest::small_ = nullptr;
+const Materials* ControllerTest::materials_ = nullptr;
+const KubelkaMunk* ControllerTest::km_ = nullptr;
+const GamutMap* ControllerTest::gamut_ = nullptr;
 
 struct Scores {
   double psnr, ssim, de76;

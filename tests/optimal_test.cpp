@@ -17,6 +17,7 @@
 #include "eval/metrics.h"
 #include "print/path.h"
 #include "print/simulate.h"
+#include "support/small_gamut.h"
 #include "support/temp_dir.h"
 #include "util/error.h"
 
@@ -26,63 +27,40 @@ namespace {
 namespace fs = std::filesystem;
 
 // A bundled sample (or any image) as a print job, with the storage the job borrows.
-struct Print {
-  GamutMapped mapped;
-  Path path = Path::Serpentine(1, 1);
-  Job job;
-};
+using Print = testing::MappedJob;
 
 class OptimalTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    materials_ = new Materials(LoadMaterials(DefaultMaterialsPath()));
-    km_ = new KubelkaMunk(*materials_);
-    cache_ = new testing::TempDir;
-    GamutOptions options;
-    options.grid = 17;  // small for test speed; the default is 33
-    gamut_ = new GamutMap(GamutMap::LoadOrBuild(*materials_, options, cache_->path()));
+    small_ = new testing::SmallGamut;
+    materials_ = &small_->materials();
+    km_ = &small_->km();
+    gamut_ = &small_->gamut();
   }
-  static void TearDownTestSuite() {
-    delete gamut_;
-    delete cache_;
-    delete km_;
-    delete materials_;
-  }
+  static void TearDownTestSuite() { delete small_; }
 
   static std::unique_ptr<Print> MakePrint(const Image& image, const NozzleParams& nozzle = {}) {
-    auto p = std::make_unique<Print>();
-    p->mapped = gamut_->Map(image);
-    p->path = Path::Serpentine(image.width, image.height);
-    p->job.path = &p->path;
-    p->job.km = km_;
-    p->job.nozzle = nozzle;
-    p->job.target_lab = p->path.ToPathOrder(p->mapped.lab, 3);
-    p->job.inverse.materials = km_->materials();
-    p->job.inverse.w = p->path.ToPathOrder(p->mapped.mixtures.w, km_->materials());
-    return p;
+    return testing::MapJob(*gamut_, *km_, image, nozzle);
   }
 
   static std::unique_ptr<Print> Sample(const std::string& name, int width,
                                        const NozzleParams& nozzle = {}) {
-    return MakePrint(
-        ResizeToWidth(LoadImage(fs::path(FUSEDEP_SOURCE_DIR) / "data/samples" / (name + ".png")),
-                      width),
-        nozzle);
+    return MakePrint(testing::SampleImage(name, width), nozzle);
   }
 
   static double Objective(const Print& p, const Mixtures& u) {
     return TrajectoryObjective(*km_, p.job.nozzle, p.job.target_lab, u);
   }
 
-  static Materials* materials_;
-  static KubelkaMunk* km_;
-  static testing::TempDir* cache_;
-  static GamutMap* gamut_;
+  static testing::SmallGamut* small_;
+  static const Materials* materials_;
+  static const KubelkaMunk* km_;
+  static const GamutMap* gamut_;
 };
-Materials* OptimalTest::materials_ = nullptr;
-KubelkaMunk* OptimalTest::km_ = nullptr;
-testing::TempDir* OptimalTest::cache_ = nullptr;
-GamutMap* OptimalTest::gamut_ = nullptr;
+testing::SmallGamut* OptimalTest::small_ = nullptr;
+const Materials* OptimalTest::materials_ = nullptr;
+const KubelkaMunk* OptimalTest::km_ = nullptr;
+const GamutMap* OptimalTest::gamut_ = nullptr;
 
 struct Scores {
   double psnr, ssim, de76;

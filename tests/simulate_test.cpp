@@ -2,7 +2,6 @@
 #include "print/simulate.h"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <cstdint>
@@ -15,6 +14,7 @@
 #include "color/color_space.h"
 #include "color/gamut.h"
 #include "color/materials.h"
+#include "support/small_gamut.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -60,32 +60,18 @@ std::int64_t SerpentineStep(int width, int row, int col) {
 class SimulateTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    materials_ = new Materials(LoadMaterials(DefaultMaterialsPath()));
-    km_ = new KubelkaMunk(*materials_);
-    cache_dir_ = new fs::path(fs::temp_directory_path() /
-                              ("fusedep-simulate-test-" + std::to_string(::getpid()) + "-" +
-                               std::to_string(std::random_device{}())));
-    GamutOptions options;
-    options.grid = 17;  // small for test speed; the default is 33
-    gamut_ = new GamutMap(GamutMap::LoadOrBuild(*materials_, options, *cache_dir_));
+    small_ = new testing::SmallGamut;
+    km_ = &small_->km();
+    gamut_ = &small_->gamut();
   }
-  static void TearDownTestSuite() {
-    std::error_code ec;
-    fs::remove_all(*cache_dir_, ec);
-    delete gamut_;
-    delete cache_dir_;
-    delete km_;
-    delete materials_;
-  }
-  static Materials* materials_;
-  static KubelkaMunk* km_;
-  static fs::path* cache_dir_;
-  static GamutMap* gamut_;
+  static void TearDownTestSuite() { delete small_; }
+  static testing::SmallGamut* small_;
+  static const KubelkaMunk* km_;
+  static const GamutMap* gamut_;
 };
-Materials* SimulateTest::materials_ = nullptr;
-KubelkaMunk* SimulateTest::km_ = nullptr;
-fs::path* SimulateTest::cache_dir_ = nullptr;
-GamutMap* SimulateTest::gamut_ = nullptr;
+testing::SmallGamut* SimulateTest::small_ = nullptr;
+const KubelkaMunk* SimulateTest::km_ = nullptr;
+const GamutMap* SimulateTest::gamut_ = nullptr;
 
 TEST_F(SimulateTest, TrivialNozzleWithNaiveCommandsPrintsTheTargetExactly) {
   const Image image =
