@@ -9,9 +9,12 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <functional>
+#include <system_error>
 #include <thread>
 #include <type_traits>
 #include <utility>
+#include <vector>
 
 #include "color/color_space.h"
 #include "print/nozzle_kernel.h"
@@ -217,8 +220,8 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
   // Two passes, overlapped. Pass 1 (sequential, storing only the boundaries) runs the recursion
   // ahead and publishes the chamber before each chunk; pass 2 (parallel over chunks) reruns each
   // chunk's recursion from its true start, colours the deposit and scatters it into the raster.
-  // Thread 0 runs pass 1 first (about 4 cycles a step, so it stays far ahead) and then joins
-  // pass 2; a chunk is started only once its start has been published. A thread that has just
+  // The calling thread runs pass 1 first (about 4 cycles a step, so it stays far ahead) and then
+  // joins pass 2; a chunk is started only once its start has been published. A thread that has just
   // run chunk c - 1 starts chunk c from its own end state, which is the same value; so with one
   // thread there is no pass 1 at all.
   std::vector<double> starts(static_cast<std::size_t>(chunks) * n);
@@ -230,27 +233,38 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
   double* m = parts.deposited ? canvas.deposited.w.data() : nullptr;
   float* out_srgb = parts.srgb ? canvas.srgb.data() : nullptr;
   float* out_lab = parts.lab ? canvas.lab.data() : nullptr;
-#pragma omp parallel num_threads(static_cast <int>(std::min <std::int64_t>(threads, chunks)))
-  {
-    if (omp_get_thread_num() == 0 && omp_get_num_threads() > 1) {
-      DispatchMaterials(n, [&](auto k) {
-        constexpr int kN = decltype(k)::value;
-        double state[kN];
-        std::copy(def.begin(), def.end(), state);
-        for (std::int64_t c = 1; c < chunks; ++c) {
-          NozzleRange<kN>((c - 1) * kSimulateChunk, c * kSimulateChunk, nozzle.delay, keep, xi,
-                          def.data(), commands.w.data(), state, nullptr);
-          std::copy(state, state + kN, starts.begin() + c * kN);
-          published.store(c + 1, std::memory_order_release);
-        }
-      });
-    }
-    // Per-thread scratch, allocated once per call: the chunk's deposit when the canvas does not
-    // keep it, its reflectances and its colours in path order.
-    std::vector<double> local_m(m || !colour ? 0 : kSimulateChunk * n);
-    std::vector<double> lin(colour ? kSimulateChunk * 3 : 0);
-    std::vector<float> srgb(out_srgb ? kSimulateChunk * 3 : 0);
-    std::vector<float> lab(out_lab ? kSimulateChunk * 3 : 0);
+  // The team is the calling thread and `helpers` std::threads (not an OpenMP team: on a busy
+  // machine OpenMP's spinning waits, between and at the end of parallel regions, were measured to
+  // cost a third more CPU time than the work itself). Scratch is allocated before any thread
+  // starts, so that nothing in a thread throws. A helper that cannot be started is simply not
+  // there: the chunks are handed out dynamically.
+  const int team = static_cast<int>(std::min<std::int64_t>(threads, chunks));
+  struct Scratch {
+    std::vector<double> m,
+        lin;  // the chunk's deposit (if the canvas does not keep it), reflectances
+    std::vector<float> srgb, lab;  // its colours in path order
+  };
+  std::vector<Scratch> scratch(static_cast<std::size_t>(team));
+  for (Scratch& sc : scratch) {
+    sc.m.resize(m || !colour ? 0 : kSimulateChunk * n);
+    sc.lin.resize(colour ? kSimulateChunk * 3 : 0);
+    sc.srgb.resize(out_srgb ? kSimulateChunk * 3 : 0);
+    sc.lab.resize(out_lab ? kSimulateChunk * 3 : 0);
+  }
+  auto pass1 = [&] {
+    DispatchMaterials(n, [&](auto k) {
+      constexpr int kN = decltype(k)::value;
+      double state[kN];
+      std::copy(def.begin(), def.end(), state);
+      for (std::int64_t c = 1; c < chunks; ++c) {
+        NozzleRange<kN>((c - 1) * kSimulateChunk, c * kSimulateChunk, nozzle.delay, keep, xi,
+                        def.data(), commands.w.data(), state, nullptr);
+        std::copy(state, state + kN, starts.begin() + c * kN);
+        published.store(c + 1, std::memory_order_release);
+      }
+    });
+  };
+  auto pass2 = [&](Scratch& sc) {
     double carry[kMaxMaterials];  // the chamber after this thread's previous chunk
     std::int64_t last = -1;       // that chunk
     for (std::int64_t c = next.fetch_add(1); c < chunks; c = next.fetch_add(1)) {
@@ -260,7 +274,7 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
       const std::int64_t begin = c * kSimulateChunk;
       const std::int64_t end = std::min(steps, begin + kSimulateChunk);
       const std::size_t len = static_cast<std::size_t>(end - begin);
-      double* mc = m ? m + begin * n : local_m.data();
+      double* mc = m ? m + begin * n : sc.m.data();
       DispatchMaterials(n, [&](auto k) {
         constexpr int kN = decltype(k)::value;
         if (!carried) std::copy(starts.begin() + c * kN, starts.begin() + (c + 1) * kN, carry);
@@ -269,12 +283,24 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
       });
       last = c;
       if (!colour) continue;
-      ColorRows(km, mc, len, lin.data(), out_srgb ? srgb.data() : nullptr,
-                out_lab ? lab.data() : nullptr);
-      if (out_srgb) Scatter(srgb.data(), order + begin, len, out_srgb);
-      if (out_lab) Scatter(lab.data(), order + begin, len, out_lab);
+      ColorRows(km, mc, len, sc.lin.data(), out_srgb ? sc.srgb.data() : nullptr,
+                out_lab ? sc.lab.data() : nullptr);
+      if (out_srgb) Scatter(sc.srgb.data(), order + begin, len, out_srgb);
+      if (out_lab) Scatter(sc.lab.data(), order + begin, len, out_lab);
+    }
+  };
+  std::vector<std::thread> helpers;
+  helpers.reserve(static_cast<std::size_t>(team - 1));
+  for (int id = 1; id < team; ++id) {
+    try {
+      helpers.emplace_back(pass2, std::ref(scratch[static_cast<std::size_t>(id)]));
+    } catch (const std::system_error&) {
+      break;  // fewer threads, same result
     }
   }
+  if (!helpers.empty()) pass1();  // alone, the calling thread carries the chamber itself
+  pass2(scratch[0]);
+  for (std::thread& h : helpers) h.join();
 }
 
 Image QuantizeSrgb(std::span<const float> srgb, int width, int height) {
