@@ -27,30 +27,13 @@ namespace fs = std::filesystem;
 // A job from a bundled sample at `width` px, with its path kept alive alongside.
 using SampleJob = testing::MappedJob;
 
-class ControllerTest : public ::testing::Test {
+class ControllerTest : public testing::SmallGamutTest {
  protected:
-  static void SetUpTestSuite() {
-    small_ = new testing::SmallGamut;
-    materials_ = &small_->materials();
-    km_ = &small_->km();
-    gamut_ = &small_->gamut();
-  }
-  static void TearDownTestSuite() { delete small_; }
-
   static std::unique_ptr<SampleJob> Sample(const std::string& name, int width,
                                            const NozzleParams& nozzle = {}) {
     return testing::MapJob(*gamut_, *km_, testing::SampleImage(name, width), nozzle);
   }
-
-  static testing::SmallGamut* small_;
-  static const Materials* materials_;
-  static const KubelkaMunk* km_;
-  static const GamutMap* gamut_;
 };
-testing::SmallGamut* ControllerTest::small_ = nullptr;
-const Materials* ControllerTest::materials_ = nullptr;
-const KubelkaMunk* ControllerTest::km_ = nullptr;
-const GamutMap* ControllerTest::gamut_ = nullptr;
 
 struct Scores {
   double psnr, ssim, de76;

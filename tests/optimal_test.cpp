@@ -29,16 +29,8 @@ namespace fs = std::filesystem;
 // A bundled sample (or any image) as a print job, with the storage the job borrows.
 using Print = testing::MappedJob;
 
-class OptimalTest : public ::testing::Test {
+class OptimalTest : public testing::SmallGamutTest {
  protected:
-  static void SetUpTestSuite() {
-    small_ = new testing::SmallGamut;
-    materials_ = &small_->materials();
-    km_ = &small_->km();
-    gamut_ = &small_->gamut();
-  }
-  static void TearDownTestSuite() { delete small_; }
-
   static std::unique_ptr<Print> MakePrint(const Image& image, const NozzleParams& nozzle = {}) {
     return testing::MapJob(*gamut_, *km_, image, nozzle);
   }
@@ -51,16 +43,7 @@ class OptimalTest : public ::testing::Test {
   static double Objective(const Print& p, const Mixtures& u) {
     return TrajectoryObjective(*km_, p.job.nozzle, p.job.target_lab, u);
   }
-
-  static testing::SmallGamut* small_;
-  static const Materials* materials_;
-  static const KubelkaMunk* km_;
-  static const GamutMap* gamut_;
 };
-testing::SmallGamut* OptimalTest::small_ = nullptr;
-const Materials* OptimalTest::materials_ = nullptr;
-const KubelkaMunk* OptimalTest::km_ = nullptr;
-const GamutMap* OptimalTest::gamut_ = nullptr;
 
 struct Scores {
   double psnr, ssim, de76;

@@ -57,21 +57,7 @@ std::int64_t SerpentineStep(int width, int row, int col) {
   return std::int64_t{row} * width + (row % 2 == 0 ? col : width - 1 - col);
 }
 
-class SimulateTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    small_ = new testing::SmallGamut;
-    km_ = &small_->km();
-    gamut_ = &small_->gamut();
-  }
-  static void TearDownTestSuite() { delete small_; }
-  static testing::SmallGamut* small_;
-  static const KubelkaMunk* km_;
-  static const GamutMap* gamut_;
-};
-testing::SmallGamut* SimulateTest::small_ = nullptr;
-const KubelkaMunk* SimulateTest::km_ = nullptr;
-const GamutMap* SimulateTest::gamut_ = nullptr;
+class SimulateTest : public testing::SmallGamutTest {};
 
 TEST_F(SimulateTest, TrivialNozzleWithNaiveCommandsPrintsTheTargetExactly) {
   const Image image =

@@ -1,7 +1,9 @@
 // The shared fixture of the controller, simulation and optimal-controller tests: the default
-// materials with a small gamut table (grid 17, built once in a temporary cache), and print jobs
-// made from an image through that table.
+// materials with a small gamut table (grid 17, built once per suite in a temporary cache), and
+// print jobs made from an image through that table.
 #pragma once
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -40,6 +42,27 @@ class SmallGamut {
   Materials materials_;
   KubelkaMunk km_;
   GamutMap gamut_;
+};
+
+// The fixture of a test suite that shares one SmallGamut: made before the suite's first test,
+// freed after its last. Derive the suite's fixture from it.
+class SmallGamutTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    small_ = new SmallGamut;
+    materials_ = &small_->materials();
+    km_ = &small_->km();
+    gamut_ = &small_->gamut();
+  }
+  static void TearDownTestSuite() {
+    delete small_;
+    small_ = nullptr;
+  }
+
+  inline static SmallGamut* small_ = nullptr;
+  inline static const Materials* materials_ = nullptr;
+  inline static const KubelkaMunk* km_ = nullptr;
+  inline static const GamutMap* gamut_ = nullptr;
 };
 
 // A print job over an image, with the storage the job borrows: the gamut-mapped image and the
