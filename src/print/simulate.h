@@ -34,7 +34,7 @@ namespace fusedep {
 // Steps per simulation chunk (the unit of parallel work).
 inline constexpr std::int64_t kSimulateChunk = 4096;
 
-// A simulated print.
+// A simulated print. A part that Simulate was not asked for (CanvasParts) is empty.
 struct Canvas {
   int width = 0;
   int height = 0;
