@@ -3,12 +3,15 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <functional>
 #include <future>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <vector>
 
 #include "cli/common.h"
@@ -75,9 +78,52 @@ void ScoreTarget(const PreparedTarget& t, PrintedTarget& p) {
   p.score_seconds = Seconds(since);
 }
 
+namespace {
+
+// The thickness data of a sublayer plan: `row,col,stratum1,...` in raster order, each value a
+// fraction of the layer height in the shortest form that reads back to the same double.
+std::string ThicknessCsv(const SublayerPlan& plan) {
+  const std::size_t k = plan.strata.rows();
+  std::string csv = "row,col";
+  for (std::size_t i = 0; i < k; ++i) csv += fmt::format(",stratum{}", i + 1);
+  csv += "\n";
+  for (int r = 0; r < plan.height; ++r)
+    for (int c = 0; c < plan.width; ++c) {
+      const std::size_t p = static_cast<std::size_t>(r) * plan.width + c;
+      csv += fmt::format("{},{}", r, c);
+      for (std::size_t i = 0; i < k; ++i) csv += fmt::format(",{}", plan.thickness[p * k + i]);
+      csv += "\n";
+    }
+  return csv;
+}
+
+// strata.json: what each pass prints, and where the thicknesses are.
+nlohmann::json StrataJson(const SublayerPrinted& s, const PrinterDescription& printer,
+                          const NozzleParams& nozzle) {
+  nlohmann::json j;
+  j["method"] =
+      "sublayer: the stratified baseline of Song et al. 2019 (docs/sublayer.md); each stratum "
+      "is one pass over the layer with one constant mix, printed in this order";
+  j["materials"] = std::vector<std::string>(kSublayerPrimaries.begin(), kSublayerPrimaries.end());
+  j["width"] = s.plan.width;
+  j["height"] = s.plan.height;
+  j["layer_height_mm"] = printer.layer_height;
+  j["thickness_file"] = "thickness.csv";
+  j["thickness_units"] = "fraction of the layer height; the strata of a pixel sum to 1";
+  const nlohmann::json d = s.Details(nozzle);
+  j["strata"] = d["strata_mixtures"];
+  j["time_factor"] = d["time_factor"];
+  j["purges"] = d["purges"];
+  j["purge_steps"] = d["purge_steps"];
+  return j;
+}
+
+}  // namespace
+
 PrintResult PrintImage(const PrintArgs& a) {
   const auto start = Clock::now();
   PrintResult r;
+  const bool sublayer = a.controller == kSublayerController;
   const Image source = LoadTargetImage(a.image, a.width);
   const Materials materials = LoadMaterialsOption(a.common);
   CheckNozzle(a.nozzle, materials);
@@ -85,7 +131,21 @@ PrintResult PrintImage(const PrintArgs& a) {
   const PrinterDescription printer = LoadPrinter(printer_file);
   const GcodeFlavor flavor =
       a.gcode_flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.gcode_flavor);
-  auto controller = MakeController(a.controller, a.controller_options);
+  // The sublayer method is not a Controller (control/sublayer.h); it needs the CMY materials.
+  std::unique_ptr<Controller> controller;
+  std::optional<Materials> cmy;
+  if (sublayer) {
+    cmy = SublayerMaterials(materials);
+  } else {
+    std::vector<std::string> names = ControllerNames();
+    if (std::find(names.begin(), names.end(), a.controller) == names.end()) {
+      names.push_back(kSublayerController);
+      std::sort(names.begin(), names.end());
+      throw Error(
+          fmt::format("unknown controller '{}' (valid: {})", a.controller, fmt::join(names, ", ")));
+    }
+    controller = MakeController(a.controller, a.controller_options);
+  }
   if (printer.bed_size) {  // fail before the work, not after it
     const double x = printer.origin[0] + source.width * printer.pixel_pitch;
     const double y = printer.origin[1] + source.height * printer.pixel_pitch;
@@ -109,55 +169,106 @@ PrintResult PrintImage(const PrintArgs& a) {
   // The same two stages as `fusedep eval`, so both report the same numbers.
   const PreparedTarget target = PrepareTarget(source, gamut, a.nozzle);
   stage("gamut_map");
-  PrintedTarget p = PrintTarget(target, *controller, a.progress, /*score=*/false);
-  stages["plan"] = p.plan_seconds;
-  stages["simulate"] = p.simulate_seconds;
-  since = Clock::now();
   const Path& path = *target.path;
-  const Mixtures& commands = p.commands;
+  r.width = source.width;
+  r.height = source.height;
 
   // Everything that can fail on the inputs is checked before anything is written, so that such a
-  // failure leaves no output: the G-code layer is validated and planned here (the feed-rate CSV
-  // has nothing left to check).
-  const GcodeLayer gcode(printer, path, commands, materials.Names(), flavor);
-  stage("gcode_plan");
-
-  // The four large outputs are independent: each is written (atomically) by its own task while
-  // this thread scores the print; metrics.json, which needs the scores, comes last. The CSV and
-  // the G-code go to their files in pieces, never whole in memory. Each task's own seconds are
-  // recorded; they overlap, so "outputs" is the wall time of the whole phase.
+  // failure leaves no output. Then the large outputs are written concurrently, each atomically
+  // (temporary name, then rename) by its own task, while this thread scores the print; the small
+  // files, metrics.json last, follow. The feed-rate CSV and the G-code of a controller's plan go
+  // to their files in pieces, never whole in memory (its G-code layer is validated and planned
+  // before anything is written; the CSV has nothing left to check).
+  nlohmann::json m;
+  std::vector<std::pair<std::string, std::string>> files;  // small files: name, content
+  struct Write {
+    const char* stage;  // its key in stage_seconds
+    std::function<void()> run;
+  };
+  std::vector<Write> writes;  // the large outputs
+  writes.reserve(5);
   const fs::path dir = a.output;
+  const std::vector<std::string> names = materials.Names();
+  Image cmy_target;
+  std::optional<PrintedTarget> printed;
+  std::optional<GcodeLayer> layer;
+  double simulate_seconds = 0, score_seconds = 0;
+  if (sublayer) {
+    const GamutMap cmy_gamut = LoadGamut(*cmy, a.common);
+    stage("cmy_gamut_table");
+    const SublayerPrinted s = PrintSublayer(source, cmy_gamut, target.target);
+    since = Clock::now();  // the plan's files are the "csv_gcode" stage
+    r.plan_seconds = s.plan_seconds;
+    simulate_seconds = s.simulate_seconds;
+    score_seconds = s.score_seconds;
+    r.print = s.print;
+    r.scores = s.scores;
+    r.sublayer_note = s.Details(a.nozzle)["cmy_gamut"]["note"];
+    r.strata = s.plan.strata_count();
+    cmy_target = s.cmy_target;
+    // The G-code drives every input of the printer's materials (black and white at 0 for the
+    // CMYKW default), as the printer's mixing extruder expects one factor per input.
+    Mixtures strata(s.plan.strata.rows(), materials.size());
+    for (std::size_t k = 0; k < strata.rows(); ++k)
+      for (int i = 0; i < 3; ++i)
+        strata.row(k)[materials.IndexOf(kSublayerPrimaries[i])] = s.plan.strata.row(k)[i];
+    const std::string gcode = WriteStrataGcode(printer, path, strata, s.plan.thickness,
+                                               materials.Names(), flavor, PurgeSteps(a.nozzle));
+    files = {{"strata.json", StrataJson(s, printer, a.nozzle).dump(2) + "\n"},
+             {"thickness.csv", ThicknessCsv(s.plan)},
+             {"print.gcode", gcode}};
+    const nlohmann::json d = s.Details(a.nozzle);
+    m["time_factor"] = d["time_factor"];
+    m["purges"] = d["purges"];
+    m["note"] = d["cmy_gamut"]["note"];
+    m["sublayer"] = d;
+    stage("csv_gcode");
+  } else {
+    printed.emplace(PrintTarget(target, *controller, a.progress, /*score=*/false));
+    r.plan_seconds = printed->plan_seconds;
+    simulate_seconds = printed->simulate_seconds;
+    since = Clock::now();
+    const Mixtures& commands = printed->commands;
+    layer.emplace(printer, path, commands, names, flavor);
+    stage("gcode_plan");
+    writes.push_back({"write_feedrates_csv", [&dir, &path, &commands, &names] {
+                        WriteTextAtomically(dir / "feedrates.csv", [&](const TextSink& sink) {
+                          WriteFeedRatesCsv(path, commands, names, sink);
+                        });
+                      }});
+    writes.push_back({"write_gcode", [&dir, &layer] {
+                        WriteTextAtomically(dir / "print.gcode",
+                                            [&](const TextSink& sink) { layer->Write(sink); });
+                      }});
+    r.files = {"feedrates.csv", "print.gcode"};
+  }
+  const Image& print_image = printed ? printed->print : r.print;
+  writes.push_back({"write_target_png", [&] { SavePng(dir / "target.png", target.target); }});
+  if (sublayer)
+    writes.push_back(
+        {"write_target_cmy_png", [&] { SavePng(dir / "target-cmy.png", cmy_target); }});
+  writes.push_back({"write_print_png", [&] { SavePng(dir / "print.png", print_image); }});
+
   {
     std::error_code ignored;  // a failure here is reported by the writes themselves
     fs::create_directories(dir, ignored);
   }
-  const std::vector<std::string> names = materials.Names();
-  auto timed = [](auto&& write) {
-    return [write] {
-      const auto t0 = Clock::now();
-      write();
-      return Seconds(t0);
-    };
-  };
-  std::vector<std::pair<const char*, std::future<double>>> tasks;
-  auto launch = [&](const char* name, auto&& write) {
-    tasks.emplace_back(name, std::async(std::launch::async, timed(write)));
-  };
-  launch("write_feedrates_csv", [&] {
-    WriteTextAtomically(dir / "feedrates.csv", [&](const TextSink& sink) {
-      WriteFeedRatesCsv(path, commands, names, sink);
-    });
-  });
-  launch("write_gcode", [&] {
-    WriteTextAtomically(dir / "print.gcode", [&](const TextSink& sink) { gcode.Write(sink); });
-  });
-  launch("write_target_png", [&] { SavePng(dir / "target.png", target.target); });
-  launch("write_print_png", [&] { SavePng(dir / "print.png", p.print); });
+  std::vector<std::pair<std::string, std::future<double>>> tasks;
+  for (Write& write : writes)
+    tasks.emplace_back(write.stage, std::async(std::launch::async, [&write] {
+                         const auto t0 = Clock::now();
+                         write.run();
+                         return Seconds(t0);
+                       }));
   std::exception_ptr failure;
-  try {
-    ScoreTarget(target, p);
-  } catch (...) {
-    failure = std::current_exception();
+  if (printed) {
+    try {
+      ScoreTarget(target, *printed);
+      score_seconds = printed->score_seconds;
+      r.scores = printed->scores;
+    } catch (...) {
+      failure = std::current_exception();
+    }
   }
   for (auto& [name, task] : tasks) {  // every task is waited for before anything is rethrown
     try {
@@ -167,20 +278,18 @@ PrintResult PrintImage(const PrintArgs& a) {
     }
   }
   if (failure) std::rethrow_exception(failure);
-  stages["metrics"] = p.score_seconds;
-  stage("outputs");
+  if (printed) stage("outputs");  // the concurrent phase, wall time; each write_* overlaps it
 
-  r.plan_seconds = p.plan_seconds;
+  stages["plan"] = r.plan_seconds;
+  stages["simulate"] = simulate_seconds;
+  stages["metrics"] = score_seconds;
   r.target = target.target;
-  r.print = std::move(p.print);
-  r.psnr = p.scores.psnr;
-  r.ssim = p.scores.ssim;  // NaN (null in JSON) for prints under 11 px
-  r.de76 = p.scores.de76;
-  r.de2000 = p.scores.de2000;
-  r.width = source.width;
-  r.height = source.height;
-  r.seconds = Seconds(start);  // everything but writing metrics.json itself
-  nlohmann::json m;
+  if (printed) r.print = std::move(printed->print);
+  r.psnr = r.scores.psnr;
+  r.ssim = r.scores.ssim;  // NaN (null in JSON) for prints under 11 px
+  r.de76 = r.scores.de76;
+  r.de2000 = r.scores.de2000;
+  r.seconds = Seconds(start);  // everything but writing the small files and metrics.json
   m["image"] = a.image;
   m["controller"] = a.controller;
   m["width"] = r.width;
@@ -203,7 +312,9 @@ PrintResult PrintImage(const PrintArgs& a) {
   m["path"] = path.name();
   m["metrics_on"] = "target.png vs print.png (8-bit sRGB / 255)";
   m["fusedep_version"] = kVersion;
-  WriteFileAtomically(dir / "metrics.json", m.dump(2) + "\n");
+  files.emplace_back("metrics.json", m.dump(2) + "\n");
+  for (const auto& [name, content] : files) WriteFileAtomically(dir / name, content);
+  for (const auto& [name, content] : files) r.files.push_back(name);
   return r;
 }
 
@@ -216,7 +327,11 @@ void RunPrint(const PrintArgs& a) {
       "{}: {} controller, {}x{} px: PSNR {:.2f} dB, SSIM {:.4f}, DeltaE76 {:.2f}, "
       "DeltaE2000 {:.2f} ({:.2f} s)\n",
       a.output, a.controller, r.width, r.height, r.psnr, r.ssim, r.de76, r.de2000, r.seconds);
-  fmt::print("  wrote target.png, print.png, feedrates.csv, print.gcode, metrics.json\n");
+  if (r.strata > 0)
+    fmt::print("  {} strata: print time x {}, {} purge{}; {}\n", r.strata, r.strata, r.strata - 1,
+               r.strata == 2 ? "" : "s", r.sublayer_note);
+  fmt::print("  wrote target.png, {}print.png, {}\n", r.strata > 0 ? "target-cmy.png, " : "",
+             fmt::join(r.files, ", "));
 }
 
 }  // namespace
@@ -228,7 +343,10 @@ void RegisterPrintCommand(CLI::App& app) {
   cmd->add_option("IMAGE", args->image, "Target image (PNG or JPEG)")->required();
   cmd->add_option("-o,--output", args->output, "Output folder")->capture_default_str();
   cmd->add_option("--controller", args->controller,
-                  "learned, optimal, delay, naive or sublayer (see README)")
+                  "learned, optimal, delay, naive or sublayer (see README). sublayer is the "
+                  "stratified CMY baseline of Song et al. 2019: it needs cyan, magenta and yellow "
+                  "in the materials, maps the image into their gamut and writes target-cmy.png, "
+                  "strata.json and thickness.csv instead of feedrates.csv (docs/sublayer.md)")
       ->capture_default_str();
   cmd->add_option("--width", args->width, "Print at this width in pixels (default: the image's)")
       ->check(CLI::PositiveNumber);
