@@ -2,7 +2,6 @@
 #include "print/simulate.h"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <cstdint>
@@ -15,6 +14,7 @@
 #include "color/color_space.h"
 #include "color/gamut.h"
 #include "color/materials.h"
+#include "support/small_gamut.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -57,35 +57,7 @@ std::int64_t SerpentineStep(int width, int row, int col) {
   return std::int64_t{row} * width + (row % 2 == 0 ? col : width - 1 - col);
 }
 
-class SimulateTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    materials_ = new Materials(LoadMaterials(DefaultMaterialsPath()));
-    km_ = new KubelkaMunk(*materials_);
-    cache_dir_ = new fs::path(fs::temp_directory_path() /
-                              ("fusedep-simulate-test-" + std::to_string(::getpid()) + "-" +
-                               std::to_string(std::random_device{}())));
-    GamutOptions options;
-    options.grid = 17;  // small for test speed; the default is 33
-    gamut_ = new GamutMap(GamutMap::LoadOrBuild(*materials_, options, *cache_dir_));
-  }
-  static void TearDownTestSuite() {
-    std::error_code ec;
-    fs::remove_all(*cache_dir_, ec);
-    delete gamut_;
-    delete cache_dir_;
-    delete km_;
-    delete materials_;
-  }
-  static Materials* materials_;
-  static KubelkaMunk* km_;
-  static fs::path* cache_dir_;
-  static GamutMap* gamut_;
-};
-Materials* SimulateTest::materials_ = nullptr;
-KubelkaMunk* SimulateTest::km_ = nullptr;
-fs::path* SimulateTest::cache_dir_ = nullptr;
-GamutMap* SimulateTest::gamut_ = nullptr;
+class SimulateTest : public testing::SmallGamutTest {};
 
 TEST_F(SimulateTest, TrivialNozzleWithNaiveCommandsPrintsTheTargetExactly) {
   const Image image =
@@ -147,6 +119,32 @@ TEST_F(SimulateTest, ChunkedParallelRunEqualsTheSequentialLoopBitForBit) {
       EXPECT_EQ(many.lab, one.lab) << threads << " threads, delay " << delay;
     }
   }
+}
+
+TEST_F(SimulateTest, EachPartIsTheSameWhicheverOthersAreComputed) {
+  const Path path = Path::Serpentine(97, 89);  // several chunks, the last one partial
+  const Mixtures u = RandomMixtures(static_cast<std::size_t>(path.steps()), 5, 17);
+  const NozzleParams p;
+  for (const int threads : {1, 2, 3}) {
+    const Canvas all = Simulate(path, u, *km_, p, threads);
+    const Canvas srgb = Simulate(path, u, *km_, p, threads, kSrgbOnly);
+    EXPECT_EQ(srgb.srgb, all.srgb) << threads << " threads";
+    EXPECT_TRUE(srgb.lab.empty());
+    EXPECT_TRUE(srgb.deposited.w.empty());
+    EXPECT_EQ(srgb.width, 97);
+    EXPECT_EQ(srgb.height, 89);
+    const Canvas lab = Simulate(path, u, *km_, p, threads, CanvasParts{false, false, true});
+    EXPECT_EQ(lab.lab, all.lab) << threads << " threads";
+    EXPECT_TRUE(lab.srgb.empty());
+    const Canvas mixtures = Simulate(path, u, *km_, p, threads, CanvasParts{true, false, false});
+    EXPECT_EQ(mixtures.deposited.w, all.deposited.w) << threads << " threads";
+    EXPECT_TRUE(mixtures.srgb.empty() && mixtures.lab.empty());
+  }
+  // A reused canvas drops the parts no longer asked for.
+  Canvas canvas = Simulate(path, u, *km_, p);
+  Simulate(path, u, *km_, p, canvas, 2, kSrgbOnly);
+  EXPECT_TRUE(canvas.lab.empty() && canvas.deposited.w.empty());
+  EXPECT_EQ(canvas.srgb, Simulate(path, u, *km_, p).srgb);
 }
 
 TEST_F(SimulateTest, ReusedCanvasGivesTheSameResult) {

@@ -6,9 +6,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <exception>
+#include <functional>
+#include <future>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <vector>
 
 #include "cli/common.h"
 #include "cli/progress.h"
@@ -49,25 +53,29 @@ PreparedTarget PrepareTarget(const Image& source, const GamutMap& gamut,
   t.job.km = &km;
   t.job.nozzle = nozzle;
   t.job.target_lab = t.path->ToPathOrder(mapped.lab, 3);
-  t.job.inverse = Mixtures(static_cast<std::size_t>(t.path->steps()), km.materials());
+  t.job.inverse.materials = km.materials();
   t.job.inverse.w = t.path->ToPathOrder(mapped.mixtures.w, km.materials());
   return t;
 }
 
 PrintedTarget PrintTarget(const PreparedTarget& t, Controller& controller,
-                          const ControllerProgressFn& progress) {
+                          const ControllerProgressFn& progress, bool score) {
   PrintedTarget p;
   auto since = Clock::now();
   p.commands = controller.Plan(t.job, progress);
   p.plan_seconds = Seconds(since);
   since = Clock::now();
-  const Canvas canvas = Simulate(*t.path, p.commands, *t.job.km, t.job.nozzle);
+  const Canvas canvas = Simulate(*t.path, p.commands, *t.job.km, t.job.nozzle, 0, kSrgbOnly);
   p.print = QuantizeSrgb(canvas.srgb, canvas.width, canvas.height);
   p.simulate_seconds = Seconds(since);
-  since = Clock::now();
+  if (score) ScoreTarget(t, p);
+  return p;
+}
+
+void ScoreTarget(const PreparedTarget& t, PrintedTarget& p) {
+  const auto since = Clock::now();
   p.scores = ScoreImages(t.target, p.print);
   p.score_seconds = Seconds(since);
-  return p;
 }
 
 namespace {
@@ -150,7 +158,7 @@ PrintResult PrintImage(const PrintArgs& a) {
   }
 
   nlohmann::json stages;  // wall seconds of each stage, for metrics.json
-  auto since = Clock::now();
+  auto since = start;     // "load" covers reading the image, materials and printer files
   auto stage = [&stages, &since](const char* name) {
     stages[name] = Seconds(since);
     since = Clock::now();
@@ -162,14 +170,28 @@ PrintResult PrintImage(const PrintArgs& a) {
   const PreparedTarget target = PrepareTarget(source, gamut, a.nozzle);
   stage("gamut_map");
   const Path& path = *target.path;
-  r.target = target.target;
   r.width = source.width;
   r.height = source.height;
 
-  // Everything is computed before anything is written: a failure leaves no partial output.
+  // Everything that can fail on the inputs is checked before anything is written, so that such a
+  // failure leaves no output. Then the large outputs are written concurrently, each atomically
+  // (temporary name, then rename) by its own task, while this thread scores the print; the small
+  // files, metrics.json last, follow. The feed-rate CSV and the G-code of a controller's plan go
+  // to their files in pieces, never whole in memory (its G-code layer is validated and planned
+  // before anything is written; the CSV has nothing left to check).
   nlohmann::json m;
-  std::vector<std::pair<std::string, std::string>> files;  // name, content (besides the PNGs)
+  std::vector<std::pair<std::string, std::string>> files;  // small files: name, content
+  struct Write {
+    const char* stage;  // its key in stage_seconds
+    std::function<void()> run;
+  };
+  std::vector<Write> writes;  // the large outputs
+  writes.reserve(5);
+  const fs::path dir = a.output;
+  const std::vector<std::string> names = materials.Names();
   Image cmy_target;
+  std::optional<PrintedTarget> printed;
+  std::optional<GcodeLayer> layer;
   double simulate_seconds = 0, score_seconds = 0;
   if (sublayer) {
     const GamutMap cmy_gamut = LoadGamut(*cmy, a.common);
@@ -200,26 +222,74 @@ PrintResult PrintImage(const PrintArgs& a) {
     m["purges"] = d["purges"];
     m["note"] = d["cmy_gamut"]["note"];
     m["sublayer"] = d;
+    stage("csv_gcode");
   } else {
-    const PrintedTarget p = PrintTarget(target, *controller, a.progress);
+    printed.emplace(PrintTarget(target, *controller, a.progress, /*score=*/false));
+    r.plan_seconds = printed->plan_seconds;
+    simulate_seconds = printed->simulate_seconds;
     since = Clock::now();
-    r.plan_seconds = p.plan_seconds;
-    simulate_seconds = p.simulate_seconds;
-    score_seconds = p.score_seconds;
-    r.print = p.print;
-    r.scores = p.scores;
-    files = {{"feedrates.csv", FeedRatesCsv(path, p.commands, materials.Names())},
-             {"print.gcode", WriteGcode(printer, path, p.commands, materials.Names(), flavor)}};
+    const Mixtures& commands = printed->commands;
+    layer.emplace(printer, path, commands, names, flavor);
+    stage("gcode_plan");
+    writes.push_back({"write_feedrates_csv", [&dir, &path, &commands, &names] {
+                        WriteTextAtomically(dir / "feedrates.csv", [&](const TextSink& sink) {
+                          WriteFeedRatesCsv(path, commands, names, sink);
+                        });
+                      }});
+    writes.push_back({"write_gcode", [&dir, &layer] {
+                        WriteTextAtomically(dir / "print.gcode",
+                                            [&](const TextSink& sink) { layer->Write(sink); });
+                      }});
+    r.files = {"feedrates.csv", "print.gcode"};
   }
+  const Image& print_image = printed ? printed->print : r.print;
+  writes.push_back({"write_target_png", [&] { SavePng(dir / "target.png", target.target); }});
+  if (sublayer)
+    writes.push_back(
+        {"write_target_cmy_png", [&] { SavePng(dir / "target-cmy.png", cmy_target); }});
+  writes.push_back({"write_print_png", [&] { SavePng(dir / "print.png", print_image); }});
+
+  {
+    std::error_code ignored;  // a failure here is reported by the writes themselves
+    fs::create_directories(dir, ignored);
+  }
+  std::vector<std::pair<std::string, std::future<double>>> tasks;
+  for (Write& write : writes)
+    tasks.emplace_back(write.stage, std::async(std::launch::async, [&write] {
+                         const auto t0 = Clock::now();
+                         write.run();
+                         return Seconds(t0);
+                       }));
+  std::exception_ptr failure;
+  if (printed) {
+    try {
+      ScoreTarget(target, *printed);
+      score_seconds = printed->score_seconds;
+      r.scores = printed->scores;
+    } catch (...) {
+      failure = std::current_exception();
+    }
+  }
+  for (auto& [name, task] : tasks) {  // every task is waited for before anything is rethrown
+    try {
+      stages[name] = task.get();
+    } catch (...) {
+      if (!failure) failure = std::current_exception();
+    }
+  }
+  if (failure) std::rethrow_exception(failure);
+  if (printed) stage("outputs");  // the concurrent phase, wall time; each write_* overlaps it
+
   stages["plan"] = r.plan_seconds;
   stages["simulate"] = simulate_seconds;
   stages["metrics"] = score_seconds;
+  r.target = target.target;
+  if (printed) r.print = std::move(printed->print);
   r.psnr = r.scores.psnr;
   r.ssim = r.scores.ssim;  // NaN (null in JSON) for prints under 11 px
   r.de76 = r.scores.de76;
   r.de2000 = r.scores.de2000;
-  stage("csv_gcode");
-  r.seconds = Seconds(start);
+  r.seconds = Seconds(start);  // everything but writing the small files and metrics.json
   m["image"] = a.image;
   m["controller"] = a.controller;
   m["width"] = r.width;
@@ -243,11 +313,6 @@ PrintResult PrintImage(const PrintArgs& a) {
   m["metrics_on"] = "target.png vs print.png (8-bit sRGB / 255)";
   m["fusedep_version"] = kVersion;
   files.emplace_back("metrics.json", m.dump(2) + "\n");
-
-  const fs::path dir = a.output;
-  SavePng(dir / "target.png", r.target);
-  if (sublayer) SavePng(dir / "target-cmy.png", cmy_target);
-  SavePng(dir / "print.png", r.print);
   for (const auto& [name, content] : files) WriteFileAtomically(dir / name, content);
   for (const auto& [name, content] : files) r.files.push_back(name);
   return r;

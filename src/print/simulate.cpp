@@ -9,11 +9,15 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <functional>
+#include <system_error>
 #include <thread>
 #include <type_traits>
 #include <utility>
+#include <vector>
 
 #include "color/color_space.h"
+#include "print/nozzle_kernel.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -115,32 +119,17 @@ void ColorRows(const KubelkaMunk& km, const double* w, std::size_t rows, double*
 // the nozzle's per-step loop has a compile-time length.
 template <class F>
 void DispatchMaterials(int materials, F&& f) {
-  switch (materials) {
-    case 2:
-      return f(std::integral_constant<int, 2>{});
-    case 3:
-      return f(std::integral_constant<int, 3>{});
-    case 4:
-      return f(std::integral_constant<int, 4>{});
-    case 5:
-      return f(std::integral_constant<int, 5>{});
-    case 6:
-      return f(std::integral_constant<int, 6>{});
-    case 7:
-      return f(std::integral_constant<int, 7>{});
-    case 8:
-      return f(std::integral_constant<int, 8>{});
-    default:
-      throw Error(fmt::format("simulate: {} materials is not supported (2 to {})", materials,
-                              kMaxMaterials));
-  }
+  nozzle_kernel::DispatchMaterials<2>(materials, f, [materials] {
+    throw Error(
+        fmt::format("simulate: {} materials is not supported (2 to {})", materials, kMaxMaterials));
+  });
 }
 
 // The nozzle recursion over steps [begin, end), starting from the chamber `state` (the mixture
-// deposited at begin - 1), which it leaves at the mixture deposited at end - 1. Writes each
-// deposited row to m (indexed by step) when m is non-null. The step is written exactly as in
-// NozzleForward (out = keep * prev + xi * src, the command `delay` steps back or the default
-// mixture before step `delay`), so both produce the same bits.
+// deposited at begin - 1), which it leaves at the mixture deposited at end - 1. Writes the row
+// deposited at step t to m + (t - begin) * kN when m is non-null. The step is written exactly as
+// in NozzleForward (nozzle_kernel::MixRow of the previous chamber and the command `delay` steps
+// back, or the default mixture before step `delay`), so both produce the same bits.
 template <int kN>
 void NozzleRange(std::int64_t begin, std::int64_t end, int delay, double keep, double xi,
                  const double* def, const double* u, double* state, double* m) {
@@ -149,12 +138,22 @@ void NozzleRange(std::int64_t begin, std::int64_t end, int delay, double keep, d
   for (std::int64_t t = begin; t < end; ++t) {
     const double* src = t < delay ? def : u + (t - delay) * kN;
     double out[kN];
-    for (int i = 0; i < kN; ++i) out[i] = keep * prev[i] + xi * src[i];
+    nozzle_kernel::MixRow<double, kN>(prev, src, out, kN, keep, xi);
     for (int i = 0; i < kN; ++i) prev[i] = out[i];
     if (m)
-      for (int i = 0; i < kN; ++i) m[t * kN + i] = out[i];
+      for (int i = 0; i < kN; ++i) m[(t - begin) * kN + i] = out[i];
   }
   for (int i = 0; i < kN; ++i) state[i] = prev[i];
+}
+
+// Copies a chunk's colours (path order, 3 values a step) to their pixels of the raster.
+inline void Scatter(const float* from, const std::int64_t* order, std::size_t len, float* raster) {
+  for (std::size_t s = 0; s < len; ++s) {
+    float* px = raster + order[s] * 3;
+    px[0] = from[3 * s];
+    px[1] = from[3 * s + 1];
+    px[2] = from[3 * s + 2];
+  }
 }
 
 }  // namespace
@@ -180,14 +179,14 @@ void MixtureColors(const KubelkaMunk& km, std::span<const double> w, std::span<f
 }
 
 Canvas Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
-                const NozzleParams& nozzle, int threads) {
+                const NozzleParams& nozzle, int threads, CanvasParts parts) {
   Canvas canvas;
-  Simulate(path, commands, km, nozzle, canvas, threads);
+  Simulate(path, commands, km, nozzle, canvas, threads, parts);
   return canvas;
 }
 
 void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
-              const NozzleParams& nozzle, Canvas& canvas, int threads) {
+              const NozzleParams& nozzle, Canvas& canvas, int threads, CanvasParts parts) {
   const int n = km.materials();
   const std::vector<double> def = ResolvedDefaultMixture(nozzle, n);  // validates
   if (commands.materials != n)
@@ -199,12 +198,21 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
                             commands.rows(), steps, path.width(), path.height()));
   canvas.width = path.width();
   canvas.height = path.height();
-  // Every value is overwritten below; resize keeps the buffers of a canvas being reused.
+  // Every value asked for is overwritten below; resize keeps the buffers of a canvas being
+  // reused, clear empties a part not asked for (keeping its capacity).
+  auto size = [](auto& v, bool wanted, std::size_t values) {
+    if (wanted) {
+      v.resize(values);
+    } else {
+      v.clear();
+    }
+  };
   canvas.deposited.materials = n;
-  canvas.deposited.w.resize(static_cast<std::size_t>(steps) * n);
-  canvas.srgb.resize(static_cast<std::size_t>(steps) * 3);
-  canvas.lab.resize(static_cast<std::size_t>(steps) * 3);
-  if (steps == 0) return;
+  size(canvas.deposited.w, parts.deposited, static_cast<std::size_t>(steps) * n);
+  size(canvas.srgb, parts.srgb, static_cast<std::size_t>(steps) * 3);
+  size(canvas.lab, parts.lab, static_cast<std::size_t>(steps) * 3);
+  if (steps == 0 || !(parts.deposited || parts.srgb || parts.lab)) return;
+  const bool colour = parts.srgb || parts.lab;
 
   const double keep = 1.0 - nozzle.xi;  // as NozzleForward computes it
   const double xi = nozzle.xi;
@@ -212,56 +220,87 @@ void Simulate(const Path& path, const Mixtures& commands, const KubelkaMunk& km,
   // Two passes, overlapped. Pass 1 (sequential, storing only the boundaries) runs the recursion
   // ahead and publishes the chamber before each chunk; pass 2 (parallel over chunks) reruns each
   // chunk's recursion from its true start, colours the deposit and scatters it into the raster.
-  // Thread 0 runs pass 1 first (about 4 cycles a step, so it stays far ahead) and then joins
-  // pass 2; a chunk is started only once its start has been published.
+  // The calling thread runs pass 1 first (about 4 cycles a step, so it stays far ahead) and then
+  // joins pass 2; a chunk is started only once its start has been published. A thread that has just
+  // run chunk c - 1 starts chunk c from its own end state, which is the same value; so with one
+  // thread there is no pass 1 at all.
   std::vector<double> starts(static_cast<std::size_t>(chunks) * n);
   std::copy(def.begin(), def.end(), starts.begin());
   std::atomic<std::int64_t> published{1};  // chunks whose start state is in `starts`
   std::atomic<std::int64_t> next{0};       // the next chunk to hand out in pass 2
   if (threads <= 0) threads = omp_get_max_threads();
   const std::int64_t* order = path.order().data();
-  double* m = canvas.deposited.w.data();
-  float* out_srgb = canvas.srgb.data();
-  float* out_lab = canvas.lab.data();
-#pragma omp parallel num_threads(static_cast <int>(std::min <std::int64_t>(threads, chunks)))
-  {
-    if (omp_get_thread_num() == 0) {
-      DispatchMaterials(n, [&](auto k) {
-        constexpr int kN = decltype(k)::value;
-        double state[kN];
-        std::copy(def.begin(), def.end(), state);
-        for (std::int64_t c = 1; c < chunks; ++c) {
-          NozzleRange<kN>((c - 1) * kSimulateChunk, c * kSimulateChunk, nozzle.delay, keep, xi,
-                          def.data(), commands.w.data(), state, nullptr);
-          std::copy(state, state + kN, starts.begin() + c * kN);
-          published.store(c + 1, std::memory_order_release);
-        }
-      });
-    }
-    std::vector<double> lin(kSimulateChunk * 3);
-    std::vector<float> srgb(kSimulateChunk * 3), lab(kSimulateChunk * 3);
+  double* m = parts.deposited ? canvas.deposited.w.data() : nullptr;
+  float* out_srgb = parts.srgb ? canvas.srgb.data() : nullptr;
+  float* out_lab = parts.lab ? canvas.lab.data() : nullptr;
+  // The team is the calling thread and `helpers` std::threads (not an OpenMP team: on a busy
+  // machine OpenMP's spinning waits, between and at the end of parallel regions, were measured to
+  // cost a third more CPU time than the work itself). Scratch is allocated before any thread
+  // starts, so that nothing in a thread throws. A helper that cannot be started is simply not
+  // there: the chunks are handed out dynamically.
+  const int team = static_cast<int>(std::min<std::int64_t>(threads, chunks));
+  struct Scratch {
+    std::vector<double> m,
+        lin;  // the chunk's deposit (if the canvas does not keep it), reflectances
+    std::vector<float> srgb, lab;  // its colours in path order
+  };
+  std::vector<Scratch> scratch(static_cast<std::size_t>(team));
+  for (Scratch& sc : scratch) {
+    sc.m.resize(m || !colour ? 0 : kSimulateChunk * n);
+    sc.lin.resize(colour ? kSimulateChunk * 3 : 0);
+    sc.srgb.resize(out_srgb ? kSimulateChunk * 3 : 0);
+    sc.lab.resize(out_lab ? kSimulateChunk * 3 : 0);
+  }
+  auto pass1 = [&] {
+    DispatchMaterials(n, [&](auto k) {
+      constexpr int kN = decltype(k)::value;
+      double state[kN];
+      std::copy(def.begin(), def.end(), state);
+      for (std::int64_t c = 1; c < chunks; ++c) {
+        NozzleRange<kN>((c - 1) * kSimulateChunk, c * kSimulateChunk, nozzle.delay, keep, xi,
+                        def.data(), commands.w.data(), state, nullptr);
+        std::copy(state, state + kN, starts.begin() + c * kN);
+        published.store(c + 1, std::memory_order_release);
+      }
+    });
+  };
+  auto pass2 = [&](Scratch& sc) {
+    double carry[kMaxMaterials];  // the chamber after this thread's previous chunk
+    std::int64_t last = -1;       // that chunk
     for (std::int64_t c = next.fetch_add(1); c < chunks; c = next.fetch_add(1)) {
-      while (published.load(std::memory_order_acquire) <= c) std::this_thread::yield();
+      const bool carried = c > 0 && c == last + 1;
+      if (!carried)
+        while (published.load(std::memory_order_acquire) <= c) std::this_thread::yield();
       const std::int64_t begin = c * kSimulateChunk;
       const std::int64_t end = std::min(steps, begin + kSimulateChunk);
       const std::size_t len = static_cast<std::size_t>(end - begin);
+      double* mc = m ? m + begin * n : sc.m.data();
       DispatchMaterials(n, [&](auto k) {
         constexpr int kN = decltype(k)::value;
-        double state[kN];
-        std::copy(starts.begin() + c * kN, starts.begin() + (c + 1) * kN, state);
-        NozzleRange<kN>(begin, end, nozzle.delay, keep, xi, def.data(), commands.w.data(), state,
-                        m);
+        if (!carried) std::copy(starts.begin() + c * kN, starts.begin() + (c + 1) * kN, carry);
+        NozzleRange<kN>(begin, end, nozzle.delay, keep, xi, def.data(), commands.w.data(), carry,
+                        mc);
       });
-      ColorRows(km, m + begin * n, len, lin.data(), srgb.data(), lab.data());
-      for (std::size_t s = 0; s < len; ++s) {
-        const std::int64_t px = order[begin + static_cast<std::int64_t>(s)];
-        for (int ch = 0; ch < 3; ++ch) {
-          out_srgb[px * 3 + ch] = srgb[s * 3 + ch];
-          out_lab[px * 3 + ch] = lab[s * 3 + ch];
-        }
-      }
+      last = c;
+      if (!colour) continue;
+      ColorRows(km, mc, len, sc.lin.data(), out_srgb ? sc.srgb.data() : nullptr,
+                out_lab ? sc.lab.data() : nullptr);
+      if (out_srgb) Scatter(sc.srgb.data(), order + begin, len, out_srgb);
+      if (out_lab) Scatter(sc.lab.data(), order + begin, len, out_lab);
+    }
+  };
+  std::vector<std::thread> helpers;
+  helpers.reserve(static_cast<std::size_t>(team - 1));
+  for (int id = 1; id < team; ++id) {
+    try {
+      helpers.emplace_back(pass2, std::ref(scratch[static_cast<std::size_t>(id)]));
+    } catch (const std::system_error&) {
+      break;  // fewer threads, same result
     }
   }
+  if (!helpers.empty()) pass1();  // alone, the calling thread carries the chamber itself
+  pass2(scratch[0]);
+  for (std::thread& h : helpers) h.join();
 }
 
 Image QuantizeSrgb(std::span<const float> srgb, int width, int height) {
