@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "color/delta_e.h"
+#include "learn/container.h"
 #include "learn/curve.h"
 #include "learn/env.h"
 #include "learn/expert.h"
@@ -97,53 +98,13 @@ std::string RowsSvg(const std::vector<Row>& rows, const Score& naive, const Scor
        CurvePanel{"Imitation loss, last epoch", "DAgger round", "DeltaE76", {loss}}});
 }
 
-void PutU64(std::string& out, std::uint64_t v) {
-  char b[8];
-  std::memcpy(b, &v, 8);
-  out.append(b, 8);
-}
-std::uint64_t GetU64(const std::string& in, std::size_t pos) {
-  std::uint64_t v;
-  std::memcpy(&v, in.data() + pos, 8);
-  return v;
-}
-
-// A container: magic, version, parts (length-prefixed), checksum.
 std::string Pack(const std::vector<std::string>& parts) {
-  std::string b(kMagic, 16);
-  const std::uint32_t version = kVersion;
-  b.append(reinterpret_cast<const char*>(&version), 4);
-  for (const std::string& part : parts) {
-    PutU64(b, part.size());
-    b += part;
-  }
-  PutU64(b, Fnv1a64(b));
-  return b;
+  return PackParts(kMagic, kVersion, parts);
 }
 
 std::vector<std::string> Unpack(const std::filesystem::path& file, std::size_t count) {
-  const std::string b = ReadFile(file);
-  auto bad = [&](const std::string& why) {
-    return Error(fmt::format("imitation file {}: {}", file.string(), why));
-  };
-  if (b.size() < 16 + 4 + 8 * (count + 1) || std::memcmp(b.data(), kMagic, 16) != 0)
-    throw bad("not a fusedep imitation file");
-  if (Fnv1a64(std::string_view(b.data(), b.size() - 8)) != GetU64(b, b.size() - 8))
-    throw bad("checksum mismatch: the file is corrupt");
-  std::uint32_t version;
-  std::memcpy(&version, b.data() + 16, 4);
-  if (version != kVersion) throw bad("unsupported version");
-  std::size_t pos = 20;
-  std::vector<std::string> parts(count);
-  for (auto& part : parts) {
-    if (pos + 8 > b.size() - 8) throw bad("truncated");
-    const std::uint64_t len = GetU64(b, pos);
-    pos += 8;
-    if (len > b.size() - 8 - pos) throw bad("truncated");
-    part = b.substr(pos, len);
-    pos += len;
-  }
-  return parts;
+  return UnpackParts(ReadFile(file), kMagic, kVersion, count,
+                     fmt::format("imitation file {}", file.string()));
 }
 
 std::filesystem::path RoundFile(const std::filesystem::path& run_dir, int round) {

@@ -15,6 +15,7 @@
 
 #include "color/gamut.h"
 #include "color/materials.h"
+#include "learn/container.h"
 #include "learn/curve.h"
 #include "learn/data.h"
 #include "learn/env.h"
@@ -136,18 +137,6 @@ std::string CurveSvgFor(const std::vector<Row>& rows, const Score& naive, const 
       {psnr, line("naive", "#7f8c8d", naive.psnr), line("shift rule", "#27ae60", shift.psnr)}};
   CurvePanel p3{"Training reward per step", "environment steps", "-DeltaE76", {reward}};
   return CurveSvg({p1, p2, p3});
-}
-
-// Little-endian container helpers for the checkpoint.
-void PutU64(std::string& out, std::uint64_t v) {
-  char b[8];
-  std::memcpy(b, &v, 8);
-  out.append(b, 8);
-}
-std::uint64_t GetU64(const std::string& in, std::size_t pos) {
-  std::uint64_t v;
-  std::memcpy(&v, in.data() + pos, 8);
-  return v;
 }
 
 // Where a training slot is: which crop, and how far along it.
@@ -310,27 +299,13 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
   const std::int64_t iterations = config.Iterations();
 
   if (resume) {
-    // Container: magic, version, meta JSON, torch archive, environment state, checksum.
-    const std::string& b = checkpoint;
+    // Container (container.h): meta JSON, torch archive, environment state.
     auto bad = [&](const std::string& why) {
       return Error(fmt::format("checkpoint {}: {}", checkpoint_path.string(), why));
     };
-    if (b.size() < 16 + 4 + 8 * 4 || std::memcmp(b.data(), kCheckpointMagic, 16) != 0)
-      throw bad("not a fusedep checkpoint");
-    if (Fnv1a64(std::string_view(b.data(), b.size() - 8)) != GetU64(b, b.size() - 8))
-      throw bad("checksum mismatch: the file is corrupt");
-    std::uint32_t version;
-    std::memcpy(&version, b.data() + 16, 4);
-    if (version != kCheckpointVersion) throw bad("unsupported version");
-    std::size_t pos = 20;
-    std::string parts[3];
-    for (auto& part : parts) {
-      const std::uint64_t len = GetU64(b, pos);
-      pos += 8;
-      if (len > b.size() - 8 - pos) throw bad("truncated");
-      part = b.substr(pos, len);
-      pos += len;
-    }
+    const std::vector<std::string> parts =
+        UnpackParts(checkpoint, kCheckpointMagic, kCheckpointVersion, 3,
+                    fmt::format("checkpoint {}", checkpoint_path.string()));
     const json meta = json::parse(parts[0]);
     if (meta.at("config").get<std::string>() != config_json)
       throw Error(fmt::format(
@@ -470,14 +445,8 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
     for (const Row& r : rows) rows_json.push_back(RowJson(r));
     const json meta = {{"config", config_json}, {"iteration", iteration}, {"env_steps", env_steps},
                        {"elapsed", elapsed()},  {"rng", rng.state()},     {"rows", rows_json}};
-    std::string b(kCheckpointMagic, 16);
-    const std::uint32_t version = kCheckpointVersion;
-    b.append(reinterpret_cast<const char*>(&version), 4);
-    for (const std::string& part : {meta.dump(), torch_bytes, es}) {
-      PutU64(b, part.size());
-      b += part;
-    }
-    PutU64(b, Fnv1a64(b));
+    const std::string b =
+        PackParts(kCheckpointMagic, kCheckpointVersion, {meta.dump(), torch_bytes, es});
     WriteFileAtomically(checkpoint_path, b);
   };
 
