@@ -28,6 +28,11 @@ class LearnedController : public Controller {
  protected:
   Mixtures DoPlan(const Job& job, const ControllerProgressFn& progress) override {
     policy_.CheckCompatible(job.materials(), job.nozzle);
+    if (std::abs(policy_.info().xi - job.nozzle.xi) > 1e-9)
+      fmt::print(stderr,
+                 "warning: the policy was trained for xi {} and the nozzle has xi {}: it will run, "
+                 "but it is tuned for the other nozzle (--controller delay or optimal adapt)\n",
+                 policy_.info().xi, job.nozzle.xi);
     learn::PolicyRunOptions run;
     run.threads = threads_;
     if (progress) progress(0.0, "");
