@@ -161,25 +161,8 @@ ImitationResult Imitate(const ImitationSetup& setup, ActorCritic& model, bool re
     elapsed_before = meta.at("elapsed").get<double>();
     best = {meta.at("best_de76").get<double>(), meta.at("best_psnr").get<double>()};
     for (const auto& r : meta.at("rows")) rows.push_back(RowFromJson(r));
-    try {
-      torch::serialize::InputArchive archive;
-      std::istringstream in(parts[1]);
-      archive.load_from(in);
-      torch::NoGradGuard guard;
-      for (auto& p : model->actor->named_parameters(true)) {
-        torch::Tensor t;
-        archive.read("actor." + p.key(), t);
-        if (!t.sizes().equals(p.value().sizes()))
-          throw Error("imitation checkpoint: parameter shapes differ");
-        p.value().copy_(t);
-      }
-      torch::serialize::InputArchive opt;
-      archive.read("optimizer", opt);
-      optimizer.load(opt);
-    } catch (const c10::Error& e) {
-      throw Error(fmt::format("imitation checkpoint {}: unreadable networks: {}",
-                              checkpoint_path.string(), e.what_without_backtrace()));
-    }
+    LoadTrainingState(parts[1], *model->actor, "actor.", optimizer,
+                      fmt::format("imitation checkpoint {}", checkpoint_path.string()));
     for (int r = 0; r < round; ++r) {
       const std::string bytes = Unpack(RoundFile(setup.run_dir, r), 1)[0];
       if (bytes.size() % (sizeof(float) * S) != 0)
@@ -365,18 +348,7 @@ ImitationResult Imitate(const ImitationSetup& setup, ActorCritic& model, bool re
     WriteFileAtomically(RoundFile(setup.run_dir, round - 1),
                         Pack({std::string(reinterpret_cast<const char*>(fresh.data()),
                                           fresh.size() * sizeof(float))}));
-    std::string torch_bytes;
-    {
-      torch::serialize::OutputArchive archive;
-      for (const auto& p : model->actor->named_parameters(true))
-        archive.write("actor." + p.key(), p.value().detach());
-      torch::serialize::OutputArchive opt;
-      optimizer.save(opt);
-      archive.write("optimizer", opt);
-      std::ostringstream out;
-      archive.save_to(out);
-      torch_bytes = out.str();
-    }
+    const std::string torch_bytes = SaveTrainingState(*model->actor, "actor.", optimizer);
     json rows_json = json::array();
     for (const Row& row : rows) rows_json.push_back(RowJson(row));
     const json meta = {{"config", setup.config_json}, {"round", round},

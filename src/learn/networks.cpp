@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <sstream>
 
 #include "util/error.h"
 
@@ -139,6 +140,42 @@ void ActorCriticImpl::ImportActor(const std::vector<TensorData>& tensors) {
   };
   for (auto& p : actor->named_parameters(true)) set(p.key(), p.value());
   set("log_std", log_std);
+}
+
+std::string SaveTrainingState(torch::nn::Module& module, const std::string& prefix,
+                              torch::optim::Optimizer& optimizer) {
+  torch::serialize::OutputArchive archive;
+  for (const auto& p : module.named_parameters(true))
+    archive.write(prefix + p.key(), p.value().detach());
+  torch::serialize::OutputArchive opt;
+  optimizer.save(opt);
+  archive.write("optimizer", opt);
+  std::ostringstream out;
+  archive.save_to(out);
+  return out.str();
+}
+
+void LoadTrainingState(const std::string& bytes, torch::nn::Module& module,
+                       const std::string& prefix, torch::optim::Optimizer& optimizer,
+                       const std::string& origin) {
+  try {
+    torch::serialize::InputArchive archive;
+    std::istringstream in(bytes);
+    archive.load_from(in);
+    torch::NoGradGuard guard;
+    for (auto& p : module.named_parameters(true)) {
+      torch::Tensor t;
+      archive.read(prefix + p.key(), t);
+      if (!t.sizes().equals(p.value().sizes()))
+        throw Error(fmt::format("{}: parameter shapes differ", origin));
+      p.value().copy_(t);
+    }
+    torch::serialize::InputArchive opt;
+    archive.read("optimizer", opt);
+    optimizer.load(opt);
+  } catch (const c10::Error& e) {
+    throw Error(fmt::format("{}: unreadable networks: {}", origin, e.what_without_backtrace()));
+  }
 }
 
 torch::Tensor GaussianLogProb(const torch::Tensor& mean, const torch::Tensor& log_std,

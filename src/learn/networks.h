@@ -12,6 +12,7 @@
 #pragma once
 #include <torch/torch.h>
 
+#include <string>
 #include <vector>
 
 #include "learn/config.h"
@@ -50,6 +51,16 @@ class ActorCriticImpl : public torch::nn::Module {
   void ImportActor(const std::vector<TensorData>& tensors);
 };
 TORCH_MODULE(ActorCritic);
+
+// The parameters of `module` (named with `prefix`) and the optimiser's state, as the bytes of
+// a LibTorch archive: what a training checkpoint holds of the networks.
+std::string SaveTrainingState(torch::nn::Module& module, const std::string& prefix,
+                              torch::optim::Optimizer& optimizer);
+// Restores what SaveTrainingState wrote into the same kind of module and optimiser; throws Error
+// starting with `origin` for unreadable bytes or parameters of another shape.
+void LoadTrainingState(const std::string& bytes, torch::nn::Module& module,
+                       const std::string& prefix, torch::optim::Optimizer& optimizer,
+                       const std::string& origin);
 
 // Gaussian log-density of `action` [B, A] under mean [B, A] and log_std [A]: [B].
 torch::Tensor GaussianLogProb(const torch::Tensor& mean, const torch::Tensor& log_std,

@@ -317,23 +317,8 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
     elapsed_before = meta.at("elapsed").get<double>();
     rng.set_state(meta.at("rng").get<std::uint64_t>());
     for (const auto& r : meta.at("rows")) rows.push_back(RowFromJson(r));
-    try {
-      torch::serialize::InputArchive archive;
-      std::istringstream in(parts[1]);
-      archive.load_from(in);
-      torch::NoGradGuard guard;
-      for (auto& p : model->named_parameters(true)) {
-        torch::Tensor t;
-        archive.read("model." + p.key(), t);
-        if (!t.sizes().equals(p.value().sizes())) throw bad("parameter shapes differ");
-        p.value().copy_(t);
-      }
-      torch::serialize::InputArchive opt;
-      archive.read("optimizer", opt);
-      optimizer.load(opt);
-    } catch (const c10::Error& e) {
-      throw bad(fmt::format("unreadable networks: {}", e.what_without_backtrace()));
-    }
+    LoadTrainingState(parts[1], *model, "model.", optimizer,
+                      fmt::format("checkpoint {}", checkpoint_path.string()));
     const std::string& es = parts[2];
     const std::size_t per = 8 + 4 + 4 + 8 + sizeof(double) * env.state_size();
     if (es.size() != per * envs) throw bad("environment state has the wrong size");
@@ -419,18 +404,7 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
   }
 
   auto save_checkpoint = [&] {
-    std::string torch_bytes;
-    {
-      torch::serialize::OutputArchive archive;
-      for (const auto& p : model->named_parameters(true))
-        archive.write("model." + p.key(), p.value().detach());
-      torch::serialize::OutputArchive opt;
-      optimizer.save(opt);
-      archive.write("optimizer", opt);
-      std::ostringstream out;
-      archive.save_to(out);
-      torch_bytes = out.str();
-    }
+    const std::string torch_bytes = SaveTrainingState(*model, "model.", optimizer);
     std::string es;
     for (int e = 0; e < envs; ++e) {
       const std::int64_t t = env.step(e);
