@@ -139,13 +139,8 @@ void ReportSolve(benchmark::State& state, const Print& p, const Mixtures& u,
   state.SetLabel(ImageName(static_cast<int>(state.range(0))));
 }
 
-// ---- Time to converge (default options: tolerance 1e-5, chunks of 4096) --------------------
-
-// The controller's solve, chunked, with 1 or 2 threads: args (image, threads).
-void BM_OptimalConverge(benchmark::State& state) {
-  Print& p = GetPrint(static_cast<int>(state.range(0)));
-  OptimalOptions o;
-  o.threads = static_cast<int>(state.range(1));
+// Times OptimizeCommands on the print with options `o` from the delay warm start and reports it.
+void RunSolve(benchmark::State& state, const Print& p, const OptimalOptions& o) {
   ResetPeakRss();
   OptimalStats stats;
   Mixtures u;
@@ -157,6 +152,16 @@ void BM_OptimalConverge(benchmark::State& state) {
     benchmark::DoNotOptimize(u.w.data());
   }
   ReportSolve(state, p, u, stats, seconds);
+}
+
+// ---- Time to converge (default options: tolerance 1e-5, chunks of 4096) --------------------
+
+// The controller's solve, chunked, with 1 or 2 threads: args (image, threads).
+void BM_OptimalConverge(benchmark::State& state) {
+  Print& p = GetPrint(static_cast<int>(state.range(0)));
+  OptimalOptions o;
+  o.threads = static_cast<int>(state.range(1));
+  RunSolve(state, p, o);
 }
 BENCHMARK(BM_OptimalConverge)
     ->Args({0, 2})
@@ -172,17 +177,7 @@ void BM_OptimalUnsplitBaseline(benchmark::State& state) {
   OptimalOptions o;
   o.chunk_steps = 0;
   o.threads = 1;
-  ResetPeakRss();
-  OptimalStats stats;
-  Mixtures u;
-  double seconds = 0;
-  for (auto _ : state) {
-    const auto t0 = Clock::now();
-    u = OptimizeCommands(DefaultKm(), p.job.nozzle, p.job.target_lab, p.warm, o, &stats);
-    seconds = Seconds(t0, Clock::now());
-    benchmark::DoNotOptimize(u.w.data());
-  }
-  ReportSolve(state, p, u, stats, seconds);
+  RunSolve(state, p, o);
 }
 BENCHMARK(BM_OptimalUnsplitBaseline)
     ->Arg(0)
@@ -196,17 +191,7 @@ void BM_OptimalHorizon15(benchmark::State& state) {
   OptimalOptions o;
   o.horizon = 15;
   o.threads = 2;
-  ResetPeakRss();
-  OptimalStats stats;
-  Mixtures u;
-  double seconds = 0;
-  for (auto _ : state) {
-    const auto t0 = Clock::now();
-    u = OptimizeCommands(DefaultKm(), p.job.nozzle, p.job.target_lab, p.warm, o, &stats);
-    seconds = Seconds(t0, Clock::now());
-    benchmark::DoNotOptimize(u.w.data());
-  }
-  ReportSolve(state, p, u, stats, seconds);
+  RunSolve(state, p, o);
 }
 BENCHMARK(BM_OptimalHorizon15)->Arg(0)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 

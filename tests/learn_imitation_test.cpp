@@ -178,7 +178,8 @@ TEST(LearnImitation, LearnsTheInverseOnATrivialPrinterFromAWrongStart) {
   ASSERT_TRUE(r.finished);
   EXPECT_EQ(r.imitation_rounds, 4);
   EXPECT_EQ(r.iterations, 0);
-  // The policy after imitation (curve.csv's row 0) against the initial policy it replaced.
+  // The last round's validation against the first round's (imitation.csv), and the final policy
+  // against naive.
   const auto rows = CsvWithout(dir.path() / "imitation.csv", "wall_seconds");
   ASSERT_EQ(rows.size(), 5u);
   const double first = std::stod(rows[1][5]), last = std::stod(rows.back()[5]);

@@ -97,6 +97,22 @@ inline void LabFAndSlope(double t, double& f, double& slope) {
   slope = cubic ? y2 * (1.0 / 3.0) : lin;
 }
 
+// Copies `len` <= L pixels of mixtures m (len x N) and targets y (len x 3) into lanes (one row
+// per material or channel); padding lanes repeat the first pixel, so every block runs the same
+// fixed-length loop.
+template <int N, int L>
+void LoadLanes(const double* __restrict m, const float* __restrict y, int len, double (&w)[N][L],
+               double (&yt)[3][L]) {
+  for (int p = 0; p < len; ++p) {
+    for (int i = 0; i < N; ++i) w[i][p] = m[p * N + i];
+    for (int c = 0; c < 3; ++c) yt[c][p] = static_cast<double>(y[p * 3 + c]);
+  }
+  for (int p = len; p < L; ++p) {
+    for (int i = 0; i < N; ++i) w[i][p] = w[i][0];
+    for (int c = 0; c < 3; ++c) yt[c][p] = yt[c][0];
+  }
+}
+
 // Sum over `len` <= kBlock pixels of |Lab(KM(m_p)) - y_p|^2 (m: len x N mixtures, y: len x 3
 // CIELAB), and with kGradient its gradient with respect to m into gm (len x N). Reverse mode:
 // e = Lab - y, through CIELAB's f, the XYZ matrix, R(a) = 1 / (1 + a + sqrt(a^2 + 2a)) with
@@ -107,15 +123,7 @@ double ColorLanes(const Model& mo, const double* __restrict m, const float* __re
   alignas(64) double w[N][L];
   alignas(64) double g[N][L];
   alignas(64) double yt[3][L];
-  for (int p = 0; p < len; ++p) {
-    for (int i = 0; i < N; ++i) w[i][p] = m[p * N + i];
-    for (int c = 0; c < 3; ++c) yt[c][p] = static_cast<double>(y[p * 3 + c]);
-  }
-  // Padding lanes repeat the first pixel, so every block runs the same fixed-length loop.
-  for (int p = len; p < L; ++p) {
-    for (int i = 0; i < N; ++i) w[i][p] = w[i][0];
-    for (int c = 0; c < 3; ++c) yt[c][p] = yt[c][0];
-  }
+  LoadLanes<N, L>(m, y, len, w, yt);
   double sum = 0.0;
 #pragma omp simd reduction(+ : sum)
   for (int p = 0; p < L; ++p) {
@@ -190,15 +198,7 @@ double JacobianLanes(const Model& mo, const double* __restrict m, const float* _
   alignas(64) double yt[3][L];
   alignas(64) double et[3][L];
   alignas(64) double jt[3][N][L];
-  for (int p = 0; p < len; ++p) {
-    for (int i = 0; i < N; ++i) w[i][p] = m[p * N + i];
-    for (int c = 0; c < 3; ++c) yt[c][p] = static_cast<double>(y[p * 3 + c]);
-  }
-  // Padding lanes repeat the first pixel, so every block runs the same fixed-length loop.
-  for (int p = len; p < L; ++p) {
-    for (int i = 0; i < N; ++i) w[i][p] = w[i][0];
-    for (int c = 0; c < 3; ++c) yt[c][p] = yt[c][0];
-  }
+  LoadLanes<N, L>(m, y, len, w, yt);
   double sum = 0.0;
 #pragma omp simd reduction(+ : sum)
   for (int p = 0; p < L; ++p) {

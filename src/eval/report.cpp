@@ -11,6 +11,7 @@
 #include "eval/metrics.h"
 #include "fusedep/version.h"
 #include "util/error.h"
+#include "util/text.h"
 
 namespace fusedep {
 namespace {
@@ -41,33 +42,6 @@ const ControllerRun* FindRun(const ImageEval& image, const std::string& controll
   for (const ControllerRun& r : image.runs)
     if (r.controller == controller) return &r;
   return nullptr;
-}
-
-std::string Html(const std::string& s) {
-  std::string out;
-  out.reserve(s.size());
-  for (char c : s) {
-    switch (c) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      case '\'':
-        out += "&#39;";
-        break;
-      default:
-        out += c;
-    }
-  }
-  return out;
 }
 
 // A relative path for an href or src attribute: every byte outside the unreserved set and '/'
@@ -263,11 +237,12 @@ std::string ReportHtml(const EvalReport& report) {
       "<title>fusedep evaluation</title>\n<style>";
   h += kStyle;
   h += "</style>\n</head>\n<body>\n<h1>fusedep evaluation</h1>\n";
-  h += fmt::format(
-      "<p class=\"meta\">{}; controllers: {}. fusedep {}.</p>\n", Html(Describe(report)),
-      Html(report.controllers.empty() ? std::string("none")
-                                      : fmt::format("{}", fmt::join(report.controllers, ", "))),
-      kVersion);
+  h += fmt::format("<p class=\"meta\">{}; controllers: {}. fusedep {}.</p>\n",
+                   XmlEscape(Describe(report)),
+                   XmlEscape(report.controllers.empty()
+                                 ? std::string("none")
+                                 : fmt::format("{}", fmt::join(report.controllers, ", "))),
+                   kVersion);
 
   // Table I. The best mean of each column in bold (highest PSNR / SSIM, lowest of the rest).
   h += "<h2>Table I</h2>\n<table>\n<thead><tr><th>Method</th><th>PSNR &uarr;</th>"
@@ -285,7 +260,7 @@ std::string ReportHtml(const EvalReport& report) {
   };
   auto td = [&](double v, int decimals, double b) {
     return fmt::format("<td{}>{}</td>", std::isfinite(v) && v == b ? " class=\"best\"" : "",
-                       Html(Cell(v, decimals)));
+                       XmlEscape(Cell(v, decimals)));
   };
   const double best_psnr = best([](const auto& s) { return s.psnr.mean; }, true);
   const double best_ssim = best([](const auto& s) { return s.ssim.mean; }, true);
@@ -294,7 +269,7 @@ std::string ReportHtml(const EvalReport& report) {
   const double best_de76 = best([](const auto& s) { return s.de76.mean; }, false);
   const double best_de2000 = best([](const auto& s) { return s.de2000.mean; }, false);
   for (const ControllerSummary& s : summary)
-    h += "<tr><td>" + Html(s.controller) + "</td>" + td(s.psnr.mean, 2, best_psnr) +
+    h += "<tr><td>" + XmlEscape(s.controller) + "</td>" + td(s.psnr.mean, 2, best_psnr) +
          td(s.ssim.mean, 4, best_ssim) + td(s.psnr.std, 2, best_psnr_std) +
          td(s.ssim.std, 4, best_ssim_std) + td(s.de76.mean, 2, best_de76) +
          td(s.de2000.mean, 2, best_de2000) + td(s.seconds.mean, 3, kNaN) +
@@ -306,31 +281,33 @@ std::string ReportHtml(const EvalReport& report) {
   if (!report.unavailable_controllers.empty() || !report.skipped_files.empty()) {
     h += "<h2>Left out</h2>\n<ul>\n";
     for (const Skipped& s : report.unavailable_controllers)
-      h += "<li class=\"note\">controller <code>" + Html(s.name) + "</code>: " + Html(s.reason) +
-           "</li>\n";
+      h += "<li class=\"note\">controller <code>" + XmlEscape(s.name) +
+           "</code>: " + XmlEscape(s.reason) + "</li>\n";
     for (const Skipped& s : report.skipped_files)
-      h += "<li class=\"note\">file <code>" + Html(s.name) + "</code>: " + Html(s.reason) +
-           "</li>\n";
+      h += "<li class=\"note\">file <code>" + XmlEscape(s.name) +
+           "</code>: " + XmlEscape(s.reason) + "</li>\n";
     h += "</ul>\n";
   }
 
   if (!report.curve_figure.empty()) {
     h += "<h2>Training</h2>\n<figure><img src=\"" + Url(report.curve_figure) +
          "\" alt=\"training curves\"><figcaption>Training curves of the run <code>" +
-         Html(report.run_dir) + "</code>.</figcaption></figure>\n";
+         XmlEscape(report.run_dir) + "</code>.</figcaption></figure>\n";
   }
 
   h += "<h2>Images</h2>\n";
   if (!report.images.empty() && !report.controllers.empty()) {
     h += "<table>\n<thead><tr><th>Image</th>";
-    for (const std::string& c : report.controllers) h += "<th>" + Html(c) + " PSNR / SSIM</th>";
+    for (const std::string& c : report.controllers)
+      h += "<th>" + XmlEscape(c) + " PSNR / SSIM</th>";
     h += "</tr></thead>\n<tbody>\n";
     for (const ImageEval& image : report.images) {
-      h += "<tr><td><a href=\"#img-" + Html(image.name) + "\">" + Html(image.name) + "</a></td>";
+      h += "<tr><td><a href=\"#img-" + XmlEscape(image.name) + "\">" + XmlEscape(image.name) +
+           "</a></td>";
       for (const std::string& c : report.controllers) {
         const ControllerRun* r = FindRun(image, c);
-        h += r ? "<td>" + Html(Cell(r->scores.psnr, 2)) + " / " + Html(Cell(r->scores.ssim, 4)) +
-                     "</td>"
+        h += r ? "<td>" + XmlEscape(Cell(r->scores.psnr, 2)) + " / " +
+                     XmlEscape(Cell(r->scores.ssim, 4)) + "</td>"
                : std::string("<td class=\"note\">failed</td>");
       }
       h += "</tr>\n";
@@ -339,23 +316,24 @@ std::string ReportHtml(const EvalReport& report) {
   }
   for (const ImageEval& image : report.images) {
     h += fmt::format("<h3 id=\"img-{}\">{} <small>({}x{} px, <code>{}</code>)</small></h3>\n",
-                     Html(image.name), Html(image.name), image.width, image.height,
-                     Html(image.file));
+                     XmlEscape(image.name), XmlEscape(image.name), image.width, image.height,
+                     XmlEscape(image.file));
     std::string columns = "target";
     for (const ControllerRun& r : image.runs) columns += " | " + r.controller;
     if (!image.strip_figure.empty())
       h += "<figure><img src=\"" + Url(image.strip_figure) + "\" alt=\"" +
-           Html(image.name + ": " + columns) + "\"><figcaption>" + Html(columns) +
+           XmlEscape(image.name + ": " + columns) + "\"><figcaption>" + XmlEscape(columns) +
            ". Below each: the outlined region (the target's window of highest gradient energy) "
            "enlarged, nearest-neighbour.</figcaption></figure>\n";
     if (!image.error_figure.empty())
       h += "<figure><img src=\"" + Url(image.error_figure) + "\" alt=\"" +
-           Html(image.name + ": colour error maps") + "\"><figcaption>Per-pixel CIEDE76 of each " +
+           XmlEscape(image.name + ": colour error maps") +
+           "\"><figcaption>Per-pixel CIEDE76 of each " +
            "print against the target, one colour scale from 0 to " +
-           Html(fmt::format("{:g}", image.error_scale)) +
+           XmlEscape(fmt::format("{:g}", image.error_scale)) +
            " (brighter is worse; values above the scale saturate).</figcaption></figure>\n";
     for (const Skipped& f : image.failures)
-      h += "<p class=\"note\">" + Html(f.name) + " failed: " + Html(f.reason) + "</p>\n";
+      h += "<p class=\"note\">" + XmlEscape(f.name) + " failed: " + XmlEscape(f.reason) + "</p>\n";
   }
   h += "</body>\n</html>\n";
   return h;

@@ -7,34 +7,13 @@
 #include <cmath>
 #include <limits>
 
+#include "util/text.h"
+
 namespace fusedep::learn {
 namespace {
 
 constexpr double kWidth = 720, kPanelHeight = 300;
 constexpr double kLeft = 70, kRight = 20, kTop = 34, kBottom = 46;
-
-std::string Escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '&':
-        out += "&amp;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      default:
-        out += c;
-    }
-  }
-  return out;
-}
 
 // A tick step of 1, 2 or 5 times a power of ten giving about `count` ticks over [lo, hi].
 double TickStep(double lo, double hi, int count) {
@@ -84,7 +63,7 @@ std::string CurveSvg(const std::vector<CurvePanel>& panels) {
     auto sx = [&](double x) { return kLeft + (x - xmin) / (xmax - xmin) * pw; };
     auto sy = [&](double y) { return y0 + kTop + (ymax - y) / (ymax - ymin) * ph; };
     svg += fmt::format("<text x=\"{}\" y=\"{}\" font-size=\"14\">{}</text>\n", kLeft, y0 + 20,
-                       Escape(panel.title));
+                       XmlEscape(panel.title));
     svg += fmt::format(
         "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#444\"/>\n",
         kLeft, y0 + kTop, pw, ph);
@@ -100,10 +79,10 @@ std::string CurveSvg(const std::vector<CurvePanel>& panels) {
           "<text x=\"{3:.1f}\" y=\"{4:.1f}\" text-anchor=\"end\">{5}</text>\n",
           kLeft, sy(t), kLeft + pw, kLeft - 6, sy(t) + 4, Number(t));
     svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", kLeft + pw / 2,
-                       y0 + kPanelHeight - 8, Escape(panel.x_label));
+                       y0 + kPanelHeight - 8, XmlEscape(panel.x_label));
     svg += fmt::format(
         "<text transform=\"translate(16,{}) rotate(-90)\" text-anchor=\"middle\">{}</text>\n",
-        y0 + kTop + ph / 2, Escape(panel.y_label));
+        y0 + kTop + ph / 2, XmlEscape(panel.y_label));
     for (std::size_t k = 0; k < panel.series.size(); ++k) {
       const CurveSeries& s = panel.series[k];
       std::string points;
@@ -127,7 +106,8 @@ std::string CurveSvg(const std::vector<CurvePanel>& panels) {
           "<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"{3}\" stroke-width=\"2\"{4}/>"
           "<text x=\"{5}\" y=\"{6}\">{7}</text>\n",
           kLeft + pw - 170, ly, kLeft + pw - 150, s.color,
-          s.dashed ? " stroke-dasharray=\"6,4\"" : "", kLeft + pw - 145, ly + 4, Escape(s.label));
+          s.dashed ? " stroke-dasharray=\"6,4\"" : "", kLeft + pw - 145, ly + 4,
+          XmlEscape(s.label));
     }
   }
   svg += "</svg>\n";
