@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "util/error.h"
 
 namespace fusedep {
@@ -56,6 +58,64 @@ TEST(Json, DumpReplacesBytesThatAreNotUtf8) {
   const nlohmann::json j = {{"image", std::string("x\xff.png")}};
   EXPECT_THROW((void)j.dump(), nlohmann::json::type_error);     // what a plain dump does
   EXPECT_EQ(DumpJson(j), "{\"image\":\"x\xef\xbf\xbd.png\"}");  // U+FFFD
+}
+
+// The message of reading `read` from the document `text`.
+template <class F>
+std::string FieldError(std::string_view text, F&& read) {
+  const nlohmann::json j = ParseJson(text, "f.json");
+  try {
+    read(JsonField(j, "f.json: metadata"));
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(JsonField, ReadsEveryKind) {
+  const nlohmann::json j = ParseJson(
+      R"({"b": true, "i": -3, "u": 18446744073709551615, "x": 2.5, "n": null, "s": "t",
+          "a": [1, [2, 3]]})",
+      "f.json");
+  const JsonField f(j, "f.json");
+  EXPECT_TRUE(f["b"].Bool());
+  EXPECT_EQ(f["i"].Integer(), -3);
+  EXPECT_EQ(f["u"].Unsigned(), 18446744073709551615ull);
+  EXPECT_EQ(f["x"].Number(), 2.5);
+  EXPECT_EQ(f["i"].Number(), -3.0);  // an integer is a number
+  EXPECT_TRUE(std::isnan(f["n"].NumberOrNull()));
+  EXPECT_EQ(f["x"].NumberOrNull(), 2.5);
+  EXPECT_EQ(f["s"].String(), "t");
+  EXPECT_EQ(f["a"].size(), 2u);
+  EXPECT_EQ(f["a"][1][0].Integer(), 2);
+  EXPECT_TRUE(f["s"].present());
+  EXPECT_FALSE(f["absent"].present());
+}
+
+TEST(JsonField, ErrorsNameTheDocumentAndTheField) {
+  auto has = [](const std::string& message, const std::string& part) {
+    return message.find(part) != std::string::npos;
+  };
+  std::string e = FieldError(R"({"a": 1})", [](const JsonField& f) { f["b"].Integer(); });
+  EXPECT_TRUE(has(e, "f.json: metadata field \"b\" is missing")) << e;
+  e = FieldError(R"({"a": "1"})", [](const JsonField& f) { f["a"].Integer(); });
+  EXPECT_TRUE(has(e, "f.json: metadata field \"a\" must be an integer, not \"1\"")) << e;
+  e = FieldError(R"({"a": 1.5})", [](const JsonField& f) { f["a"].Integer(); });
+  EXPECT_TRUE(has(e, "must be an integer")) << e;
+  e = FieldError(R"({"a": -1})", [](const JsonField& f) { f["a"].Unsigned(); });
+  EXPECT_TRUE(has(e, "must be a non-negative integer")) << e;
+  e = FieldError(R"({"a": 9223372036854775808})", [](const JsonField& f) { f["a"].Integer(); });
+  EXPECT_TRUE(has(e, "out of range")) << e;
+  e = FieldError(R"({"a": [1, {"k": true}]})", [](const JsonField& f) { f["a"][1]["k"].String(); });
+  EXPECT_TRUE(has(e, "f.json: metadata field \"a\"[1][\"k\"] must be a string, not true")) << e;
+  e = FieldError(R"({"a": [1]})", [](const JsonField& f) { f["a"][3].Number(); });
+  EXPECT_TRUE(has(e, "field \"a\"[3] is missing")) << e;
+  e = FieldError(R"({"a": 1})", [](const JsonField& f) { f["a"][0].Number(); });
+  EXPECT_TRUE(has(e, "field \"a\" must be an array, not 1")) << e;
+  e = FieldError(R"([1])", [](const JsonField& f) { f["a"].Bool(); });
+  EXPECT_TRUE(has(e, "f.json: metadata must be an object, not an array of 1 values")) << e;
+  e = FieldError(R"({"a": null})", [](const JsonField& f) { f["a"].Bool(); });
+  EXPECT_TRUE(has(e, "must be true or false, not null")) << e;
 }
 
 }  // namespace

@@ -5,10 +5,14 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "learn/checkpoint.h"
+#include "learn/container.h"
 #include "support/run_cli.h"
 #include "support/run_files.h"
 #include "support/temp_dir.h"
@@ -84,6 +88,34 @@ TEST_F(CliTrainTest, ErrorsExitWithStatusOne) {
                  Quote((dir_ / "y").string()));
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_NE(r.output.find("imitation_roundz"), std::string::npos) << r.output;
+}
+
+// A checkpoint whose checksum is right but whose metadata lacks a field or holds one of the wrong
+// type is refused with status 1 and a message naming the file and the field (not an internal
+// error).
+TEST_F(CliTrainTest, DamagedCheckpointMetadataNamesTheFileAndTheField) {
+  ASSERT_EQ(Train("damaged", "--stop-after 1").status, 0);
+  const std::filesystem::path file = dir_ / "damaged" / "imitation-checkpoint.bin";
+  const std::string good = ReadFile(file);
+  auto rewrite = [&](const std::function<void(nlohmann::json&)>& damage) {
+    std::vector<std::string> parts =
+        learn::UnpackParts(good, learn::kImitationMagic, learn::kImitationVersion, 2, "test");
+    nlohmann::json meta = nlohmann::json::parse(parts[0]);
+    damage(meta);
+    parts[0] = meta.dump();
+    WriteFileAtomically(file,
+                        learn::PackParts(learn::kImitationMagic, learn::kImitationVersion, parts));
+  };
+  rewrite([](nlohmann::json& m) { m.erase("rng"); });
+  auto r = Train("damaged", "--resume");
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_NE(r.output.find(file.string()), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"rng\" is missing"), std::string::npos) << r.output;
+  rewrite([](nlohmann::json& m) { m["round"] = "one"; });
+  r = Train("damaged", "--resume");
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_NE(r.output.find(file.string()), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"round\" must be an integer"), std::string::npos) << r.output;
 }
 
 }  // namespace

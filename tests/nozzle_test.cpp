@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "print/nozzle_kernel.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -301,6 +302,49 @@ TEST(Nozzle, BadArraysRejected) {
   EXPECT_THROW(NozzleForward<double>({0, 5, {}}, 5, u, u), Error);
   std::vector<double> empty_in, empty_out;
   EXPECT_NO_THROW(NozzleForward<double>(p, 5, empty_in, empty_out));
+}
+
+// The one step of print/nozzle_kernel.h and its variants: the two row forms agree bit for bit
+// and with the scalar step to rounding (which of its two products the compiler fuses into an FMA
+// depends on the loop around it, so the scalar step in another loop may differ in the last bit:
+// the batch, streaming and environment recursions are compared bit for bit where they run, in
+// StreamingEqualsBatchBitForBit and learn_env_test); the deadbeat inverts the step.
+TEST(NozzleKernel, RowFormsAgreeAndTheDeadbeatInvertsTheStep) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  for (int trial = 0; trial < 200; ++trial) {
+    const double xi = 0.05 + 0.95 * uni(rng), keep = 1.0 - xi;
+    double prev[5], in[5], row[5], place[5];
+    for (int i = 0; i < 5; ++i) prev[i] = place[i] = uni(rng), in[i] = uni(rng);
+    nozzle_kernel::MixRow<double, 5>(prev, in, row, 5, keep, xi);
+    nozzle_kernel::MixInPlace(place, in, 5, keep, xi);
+    for (int i = 0; i < 5; ++i) {
+      EXPECT_EQ(std::memcmp(&row[i], &place[i], sizeof row[i]), 0);
+      EXPECT_NEAR(row[i], keep * prev[i] + xi * in[i], 4e-16);
+      // The deadbeat command deposits the target (to rounding).
+      const double target = uni(rng);
+      const double d = nozzle_kernel::Deadbeat(keep, prev[i], xi, target);
+      EXPECT_NEAR(nozzle_kernel::Mix(keep, prev[i], xi, d), target, 1e-12);
+    }
+  }
+}
+
+TEST(NozzleKernel, AdjointStepIsNozzleAdjointsRecursion) {
+  NozzleParams p;
+  p.xi = 0.35;
+  p.delay = 0;
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> uni(-1.0, 1.0);
+  std::vector<double> g(40), du(40);
+  for (double& v : g) v = uni(rng);
+  NozzleAdjoint<double>(p, 1, g, du);
+  // du_s = xi lambda_s with lambda_s = AdjointMix(keep, lambda_{s+1}, g_s), lambda_T = 0.
+  const double keep = 1.0 - p.xi;
+  double lambda = 0;
+  for (int s = 39; s >= 0; --s) {
+    lambda = nozzle_kernel::AdjointMix(keep, lambda, g[s]);
+    EXPECT_EQ(du[s], p.xi * lambda) << s;
+  }
 }
 
 }  // namespace

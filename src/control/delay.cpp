@@ -86,6 +86,7 @@
 #include "color/gamut.h"
 #include "color/materials.h"
 #include "control/controller.h"
+#include "print/nozzle_kernel.h"
 
 namespace fusedep {
 namespace {
@@ -114,7 +115,7 @@ double FeasibleStep(const double* a, const double* d, int n, double limit) {
 double DepositError(const KubelkaMunk& km, const double* p, const double* u, int n, double keep,
                     double xi, const float* target) {
   double m[kMaxMaterials];
-  for (int i = 0; i < n; ++i) m[i] = keep * p[i] + xi * u[i];
+  for (int i = 0; i < n; ++i) m[i] = nozzle_kernel::Mix(keep, p[i], xi, u[i]);
   const color::Vec3<double> lab = km.Lab(m);
   double e = 0;
   for (int c = 0; c < 3; ++c) e += (lab[c] - target[c]) * (lab[c] - target[c]);
@@ -151,7 +152,7 @@ Mixtures DelayController::DoPlan(const Job& job, const ControllerProgressFn& pro
     }
     bool feasible = true;
     for (int i = 0; i < n; ++i) {
-      d[i] = (a[i] - keep * p[i]) / xi;
+      d[i] = nozzle_kernel::Deadbeat(keep, p[i], xi, a[i]);
       out[i] = a[i] + beta * (d[i] - a[i]);
       feasible &= out[i] >= -kFeasible;
     }
@@ -167,7 +168,7 @@ Mixtures DelayController::DoPlan(const Job& job, const ControllerProgressFn& pro
           DepositError(km, p, out, n, keep, xi, target))
         std::copy_n(projected, n, out);
     }
-    for (int i = 0; i < n; ++i) p[i] = keep * p[i] + xi * out[i];
+    nozzle_kernel::MixInPlace(p, out, n, keep, xi);
   }
   if (progress) progress(1.0, "");
   return u;

@@ -27,6 +27,8 @@ namespace fusedep {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+using nozzle_kernel::AdjointMix;
+using nozzle_kernel::Mix;
 
 // Pixels per structure-of-arrays block of the colour kernel (its arrays stay in L1).
 constexpr int kBlock = 64;
@@ -310,7 +312,7 @@ double Evaluate(const Model& mo, const Window& win, const double* v, double* gm)
     const int len = static_cast<int>(std::min<std::int64_t>(kBlock, win.rows - b));
     for (int p = 0; p < len; ++p) {
       const double* in = v + (b + p) * N;
-      for (int i = 0; i < N; ++i) m[p * N + i] = state[i] = mo.keep * state[i] + mo.xi * in[i];
+      for (int i = 0; i < N; ++i) m[p * N + i] = state[i] = Mix(mo.keep, state[i], mo.xi, in[i]);
     }
     sum += gm ? ColorBlock<N, true>(mo, m, win.target + b * 3, gm + b * N, len)
               : ColorBlock<N, false>(mo, m, win.target + b * 3, nullptr, len);
@@ -324,7 +326,7 @@ void Adjoint(const Model& mo, std::int64_t rows, const double* gm, double* g) {
   double lambda[N] = {};
   for (std::int64_t j = rows - 1; j >= 0; --j) {
     for (int i = 0; i < N; ++i) {
-      lambda[i] = gm[j * N + i] + mo.keep * lambda[i];
+      lambda[i] = AdjointMix(mo.keep, lambda[i], gm[j * N + i]);
       g[j * N + i] = mo.xi * lambda[i];
     }
   }
@@ -580,7 +582,7 @@ class GaussNewtonSolver {
       const int len = static_cast<int>(std::min<std::int64_t>(kBlock, win.rows - b));
       for (int q = 0; q < len; ++q) {
         const double* in = v + (b + q) * N;
-        for (int i = 0; i < N; ++i) m[q * N + i] = state[i] = mo.keep * state[i] + mo.xi * in[i];
+        for (int i = 0; i < N; ++i) m[q * N + i] = state[i] = Mix(mo.keep, state[i], mo.xi, in[i]);
       }
       sum += JacobianBlock<N>(mo, m, win.target + b * 3, p.res.data() + b * 3,
                               p.jac.data() + b * 3 * N, len);
@@ -749,7 +751,7 @@ class GaussNewtonSolver {
       const double* jr = cur_.jac.data() + r * 3 * N;
       double lin = 0.0, jx[3] = {};
       for (int i = 0; i < N; ++i) {
-        x[i] = mo.keep * x[i] + mo.xi * dv_[r * N + i];
+        x[i] = Mix(mo.keep, x[i], mo.xi, dv_[r * N + i]);
         lin += cur_.gm[r * N + i] * x[i];
         for (int c = 0; c < 3; ++c) jx[c] += jr[c * N + i] * x[i];
       }
@@ -766,7 +768,7 @@ class GaussNewtonSolver {
       const double* F = f_.data() + r * N * N;
       const double* h = h_.data() + r * N;
       double a[N];
-      for (int i = 0; i < N; ++i) a[i] = mo.keep * x[i] + mo.xi * u0[i];
+      for (int i = 0; i < N; ++i) a[i] = Mix(mo.keep, x[i], mo.xi, u0[i]);
       for (int i = 0; i < N; ++i) {
         double zy = h[i];
         for (int k = 0; k < N; ++k) zy += F[i * N + k] * a[k];
@@ -839,7 +841,7 @@ double StreamObjective(const Model& mo, const PathProblem& pp, const double* v, 
     for (int p = 0; p < len; ++p) {
       const double* in = v + (b + p) * N;
       double* out = m + p * N;
-      for (int i = 0; i < N; ++i) out[i] = mo.keep * state[i] + mo.xi * in[i];
+      for (int i = 0; i < N; ++i) out[i] = Mix(mo.keep, state[i], mo.xi, in[i]);
       for (int i = 0; i < N; ++i) state[i] = out[i];
     }
     sum += ColorBlock<N, false>(mo, m, pp.target + b * 3, nullptr, len);
@@ -875,7 +877,7 @@ template <int N>
 void AdvanceChamber(const Model& mo, const double* v, std::int64_t from, std::int64_t to,
                     double* state) {
   for (std::int64_t j = from; j < to; ++j)
-    for (int i = 0; i < N; ++i) state[i] = mo.keep * state[i] + mo.xi * v[j * N + i];
+    for (int i = 0; i < N; ++i) state[i] = Mix(mo.keep, state[i], mo.xi, v[j * N + i]);
 }
 
 // Receding horizon over rows [start, end) from `state` (the chamber before row start),
@@ -898,7 +900,7 @@ void RecedingChunk(const Model& mo, const PathProblem& pp, const double* warm, i
     solver.StartWindow();
     solver.Solve(mo, win, v.data(), iterations, 0.0);
     if (j >= begin) std::copy(v.begin(), v.begin() + N, out + j * N);
-    for (int i = 0; i < N; ++i) state[i] = mo.keep * state[i] + mo.xi * v[i];
+    for (int i = 0; i < N; ++i) state[i] = Mix(mo.keep, state[i], mo.xi, v[i]);
     std::copy(v.begin() + N, v.begin() + len * N, v.begin());  // shift for the next window
     have = len - 1;
   }

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <limits>
 #include <nlohmann/json.hpp>
 
 #include "learn/container.h"
@@ -14,6 +15,50 @@ namespace fusedep::learn {
 
 using nlohmann::json;
 
+namespace {
+
+int IntIn(const JsonField& f, std::int64_t lo, std::int64_t hi) {
+  const std::int64_t v = f.Integer();
+  if (v < lo || v > hi)
+    throw Error(fmt::format("{} = {} is outside [{}, {}]", f.name(), v, lo, hi));
+  return static_cast<int>(v);
+}
+
+json CommonJson(const CheckpointMeta& m) {
+  return {{"config", m.config}, {"rng", m.rng}, {"elapsed", m.elapsed}};
+}
+
+void ReadCommon(const JsonField& j, CheckpointMeta& m) {
+  m.config = j["config"].String();
+  m.rng = j["rng"].Unsigned();
+  m.elapsed = j["elapsed"].Number();
+}
+
+// The metadata of a container as a checked view named after `origin`, handed to `read`.
+template <class F>
+void ReadMeta(const std::string& text, const std::string& origin, F&& read) {
+  const json j = ParseJson(text, origin + ": metadata");
+  const JsonField root(j, origin + ": metadata");
+  read(root);
+}
+
+template <class Row, class F>
+std::vector<Row> ReadRows(const JsonField& rows, F&& from_json) {
+  std::vector<Row> out;
+  const std::size_t count = rows.size();
+  for (std::size_t k = 0; k < count; ++k) out.push_back(from_json(rows[k]));
+  return out;
+}
+
+template <class Row>
+json RowsJson(const std::vector<Row>& rows) {
+  json list = json::array();
+  for (const Row& r : rows) list.push_back(RowJson(r));
+  return list;
+}
+
+}  // namespace
+
 json RowJson(const CurveRow& r) {
   auto num = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
   return json::array({r.iteration, r.env_steps, r.wall, num(r.mean_reward), num(r.val_de76),
@@ -22,24 +67,23 @@ json RowJson(const CurveRow& r) {
                       num(r.learning_rate), num(r.entropy_coef), r.epochs});
 }
 
-CurveRow CurveRowFromJson(const json& j) {
-  auto num = [](const json& v) { return v.is_null() ? NAN : v.get<double>(); };
+CurveRow CurveRowFromJson(const JsonField& j) {
   CurveRow r;
-  r.iteration = j.at(0).get<std::int64_t>();
-  r.env_steps = j.at(1).get<std::int64_t>();
-  r.wall = j.at(2).get<double>();
-  r.mean_reward = num(j.at(3));
-  r.val_de76 = num(j.at(4));
-  r.val_psnr = num(j.at(5));
-  r.entropy = num(j.at(6));
-  r.approx_kl = num(j.at(7));
-  r.policy_loss = num(j.at(8));
-  r.value_loss = num(j.at(9));
-  r.clip_fraction = num(j.at(10));
-  r.explained_variance = num(j.at(11));
-  r.learning_rate = num(j.at(12));
-  r.entropy_coef = num(j.at(13));
-  r.epochs = j.at(14).get<int>();
+  r.iteration = j[0].Integer();
+  r.env_steps = j[1].Integer();
+  r.wall = j[2].Number();
+  r.mean_reward = j[3].NumberOrNull();
+  r.val_de76 = j[4].NumberOrNull();
+  r.val_psnr = j[5].NumberOrNull();
+  r.entropy = j[6].NumberOrNull();
+  r.approx_kl = j[7].NumberOrNull();
+  r.policy_loss = j[8].NumberOrNull();
+  r.value_loss = j[9].NumberOrNull();
+  r.clip_fraction = j[10].NumberOrNull();
+  r.explained_variance = j[11].NumberOrNull();
+  r.learning_rate = j[12].NumberOrNull();
+  r.entropy_coef = j[13].NumberOrNull();
+  r.epochs = IntIn(j[14], 0, std::numeric_limits<int>::max());
   return r;
 }
 
@@ -48,29 +92,45 @@ json RowJson(const ImitationRow& r) {
       {r.round, r.samples, r.expert_share, r.rollout_de76, r.loss, r.val_de76, r.val_psnr, r.wall});
 }
 
-ImitationRow ImitationRowFromJson(const json& j) {
+ImitationRow ImitationRowFromJson(const JsonField& j) {
   ImitationRow r;
-  r.round = j.at(0).get<int>();
-  r.samples = j.at(1).get<std::int64_t>();
-  r.expert_share = j.at(2).get<double>();
-  r.rollout_de76 = j.at(3).get<double>();
-  r.loss = j.at(4).get<double>();
-  r.val_de76 = j.at(5).get<double>();
-  r.val_psnr = j.at(6).get<double>();
-  r.wall = j.at(7).get<double>();
+  r.round = IntIn(j[0], 0, std::numeric_limits<int>::max());
+  r.samples = j[1].Integer();
+  r.expert_share = j[2].Number();
+  r.rollout_de76 = j[3].Number();
+  r.loss = j[4].Number();
+  r.val_de76 = j[5].Number();
+  r.val_psnr = j[6].Number();
+  r.wall = j[7].Number();
   return r;
+}
+
+std::string PackPpoCheckpoint(const PpoMeta& meta, const std::string& torch_bytes,
+                              const std::string& env_state) {
+  json j = CommonJson(meta);
+  j["iteration"] = meta.iteration;
+  j["env_steps"] = meta.env_steps;
+  j["rows"] = RowsJson(meta.rows);
+  return PackParts(kPpoMagic, kPpoVersion, {j.dump(), torch_bytes, env_state});
+}
+
+std::string PackImitationCheckpoint(const ImitationMeta& meta, const std::string& torch_bytes) {
+  json j = CommonJson(meta);
+  j["round"] = meta.round;
+  j["best_de76"] = meta.best.de76;
+  j["best_psnr"] = meta.best.psnr;
+  j["rows"] = RowsJson(meta.rows);
+  return PackParts(kImitationMagic, kImitationVersion, {j.dump(), torch_bytes});
 }
 
 std::vector<std::string> UnpackPpoCheckpoint(std::string_view bytes, const std::string& origin,
                                              PpoMeta& meta) {
   std::vector<std::string> parts = UnpackParts(bytes, kPpoMagic, kPpoVersion, 3, origin);
-  ReadContainerJson(parts[0], origin, [&](const json& j) {
-    meta.config = j.at("config").get<std::string>();
-    meta.iteration = j.at("iteration").get<std::int64_t>();
-    meta.env_steps = j.at("env_steps").get<std::int64_t>();
-    meta.elapsed = j.at("elapsed").get<double>();
-    meta.rng = j.at("rng").get<std::uint64_t>();
-    for (const auto& r : j.at("rows")) meta.rows.push_back(CurveRowFromJson(r));
+  ReadMeta(parts[0], origin, [&](const JsonField& j) {
+    ReadCommon(j, meta);
+    meta.iteration = j["iteration"].Integer();
+    meta.env_steps = j["env_steps"].Integer();
+    meta.rows = ReadRows<CurveRow>(j["rows"], CurveRowFromJson);
   });
   if (meta.iteration < 0 || meta.env_steps < 0)
     throw Error(fmt::format("{}: negative iteration or step count", origin));
@@ -81,15 +141,12 @@ std::vector<std::string> UnpackImitationCheckpoint(std::string_view bytes,
                                                    const std::string& origin, ImitationMeta& meta) {
   std::vector<std::string> parts =
       UnpackParts(bytes, kImitationMagic, kImitationVersion, 2, origin);
-  ReadContainerJson(parts[0], origin, [&](const json& j) {
-    meta.config = j.at("config").get<std::string>();
-    meta.round = j.at("round").get<int>();
-    meta.rng = j.at("rng").get<std::uint64_t>();
-    meta.elapsed = j.at("elapsed").get<double>();
-    meta.best = {j.at("best_de76").get<double>(), j.at("best_psnr").get<double>()};
-    for (const auto& r : j.at("rows")) meta.rows.push_back(ImitationRowFromJson(r));
+  ReadMeta(parts[0], origin, [&](const JsonField& j) {
+    ReadCommon(j, meta);
+    meta.round = IntIn(j["round"], 0, std::numeric_limits<int>::max());
+    meta.best = {j["best_de76"].Number(), j["best_psnr"].Number()};
+    meta.rows = ReadRows<ImitationRow>(j["rows"], ImitationRowFromJson);
   });
-  if (meta.round < 0) throw Error(fmt::format("{}: negative round", origin));
   return parts;
 }
 

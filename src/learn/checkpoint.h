@@ -1,6 +1,7 @@
-// The checkpoint formats of training: a PPO run's checkpoint.bin (ppo.cpp) and the imitation
-// phase's imitation-checkpoint.bin (imitate.cpp), each a container (container.h) whose first part
-// is JSON metadata, and the curve rows that the metadata carries. Without LibTorch, so that the
+// The checkpoint formats of training, written and read here only: a PPO run's checkpoint.bin
+// (ppo.cpp) and the imitation phase's imitation-checkpoint.bin (imitate.cpp), each a container
+// (container.h) whose first part is JSON metadata with a common core (CheckpointMeta), and the
+// curve rows that the metadata carries. Without LibTorch, so that the
 // readers can be tested and fuzzed alone. Internal to the learn layer.
 #pragma once
 #include <cmath>
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "learn/scoring.h"
+#include "util/json.h"
 
 namespace fusedep::learn {
 
@@ -41,34 +43,41 @@ struct ImitationRow {
   double wall = 0;
 };
 
-// Rows as the metadata stores them (a JSON array each), and back; reading throws JSON exceptions,
-// which the Unpack functions turn into Error.
+// Rows as the metadata stores them (a JSON array each), and back; reading takes a checked view
+// of the row (util/json.h), so a damaged row is an Error naming the file, the row and the field.
 nlohmann::json RowJson(const CurveRow& r);
 nlohmann::json RowJson(const ImitationRow& r);
-CurveRow CurveRowFromJson(const nlohmann::json& j);
-ImitationRow ImitationRowFromJson(const nlohmann::json& j);
+CurveRow CurveRowFromJson(const JsonField& j);
+ImitationRow ImitationRowFromJson(const JsonField& j);
 
-// The JSON part of a PPO checkpoint.
-struct PpoMeta {
-  std::string config;
-  std::int64_t iteration = 0, env_steps = 0;
-  double elapsed = 0;
+// The metadata both phases' checkpoints carry (JSON keys "config", "rng", "elapsed").
+struct CheckpointMeta {
+  std::string config;  // the configuration the checkpoint was written with, as JSON text
   std::uint64_t rng = 0;
+  double elapsed = 0;  // wall seconds of the run so far, resumed time included
+};
+
+// The JSON part of a PPO checkpoint: also "iteration", "env_steps" and "rows".
+struct PpoMeta : CheckpointMeta {
+  std::int64_t iteration = 0, env_steps = 0;
   std::vector<CurveRow> rows;
 };
 
-// The JSON part of an imitation checkpoint.
-struct ImitationMeta {
-  std::string config;
+// The JSON part of an imitation checkpoint: also "round", "best_de76", "best_psnr" and "rows".
+struct ImitationMeta : CheckpointMeta {
   int round = 0;
-  std::uint64_t rng = 0;
-  double elapsed = 0;
   Score best;
   std::vector<ImitationRow> rows;
 };
 
+// A PPO checkpoint's bytes: the metadata, the LibTorch archive and the environment state.
+std::string PackPpoCheckpoint(const PpoMeta& meta, const std::string& torch_bytes,
+                              const std::string& env_state);
+// An imitation checkpoint's bytes: the metadata and the LibTorch archive.
+std::string PackImitationCheckpoint(const ImitationMeta& meta, const std::string& torch_bytes);
+
 // The parts of a PPO checkpoint (metadata, LibTorch archive, environment state) with the metadata
-// read into `meta`; throws Error naming `origin` for anything malformed.
+// read into `meta`; throws Error naming `origin` (and the field) for anything malformed.
 std::vector<std::string> UnpackPpoCheckpoint(std::string_view bytes, const std::string& origin,
                                              PpoMeta& meta);
 // The parts of an imitation checkpoint (metadata, LibTorch archive), the same way.

@@ -7,7 +7,6 @@
 
 #include "util/error.h"
 #include "util/files.h"
-#include "util/json.h"
 
 namespace fusedep::learn {
 namespace {
@@ -60,16 +59,6 @@ std::vector<std::string> UnpackParts(std::string_view b, const char (&magic)[16]
     pos += len;
   }
   return parts;
-}
-
-void ReadContainerJson(std::string_view text, const std::string& origin,
-                       const std::function<void(const nlohmann::json&)>& read) {
-  const nlohmann::json j = ParseJson(text, origin + ": metadata");
-  try {
-    read(j);
-  } catch (const nlohmann::json::exception& e) {
-    throw Error(fmt::format("{}: metadata: {}", origin, e.what()));
-  }
 }
 
 }  // namespace fusedep::learn

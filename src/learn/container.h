@@ -3,8 +3,6 @@
 // little-endian. Internal to the learn layer.
 #pragma once
 #include <cstdint>
-#include <functional>
-#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -20,10 +18,5 @@ std::string PackParts(const char (&magic)[16], std::uint32_t version,
 std::vector<std::string> UnpackParts(std::string_view bytes, const char (&magic)[16],
                                      std::uint32_t version, std::size_t count,
                                      const std::string& origin);
-
-// Parses the JSON part of a container within util/json.h's bounds and lets `read` take its
-// fields: a missing or mistyped field becomes an Error naming `origin`, never a JSON exception.
-void ReadContainerJson(std::string_view text, const std::string& origin,
-                       const std::function<void(const nlohmann::json&)>& read);
 
 }  // namespace fusedep::learn

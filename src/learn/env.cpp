@@ -10,9 +10,16 @@
 #include "color/delta_e.h"
 #include "color/gamut.h"
 #include "learn/rng.h"
+#include "print/nozzle_kernel.h"
 #include "util/error.h"
 
 namespace fusedep::learn {
+
+double DepositDeltaE76(const KubelkaMunk& km, const double* m, const float* target_lab) {
+  const color::Vec3<double> lab = km.Lab(m);
+  const color::Vec3<double> target = {target_lab[0], target_lab[1], target_lab[2]};
+  return color::DeltaE76(lab, target);
+}
 
 BatchEnv::BatchEnv(const ObservationSpec& spec, const KubelkaMunk& km, const NozzleParams& nozzle,
                    int slots)
@@ -95,7 +102,7 @@ const double* BatchEnv::Mix(int slot, const double* u) {
   // The command mixed in now: the oldest pending one, or u itself without delay (the
   // arithmetic of NozzleState::Step).
   const double* src = delay_ > 0 ? s + n : u;
-  for (int i = 0; i < n; ++i) chamber[i] = keep_ * chamber[i] + xi_ * src[i];
+  nozzle_kernel::MixInPlace(chamber, src, n, keep_, xi_);
   if (delay_ > 0) {
     std::memmove(s + n, s + 2 * n, sizeof(double) * static_cast<std::size_t>((delay_ - 1) * n));
     std::copy(u, u + n, s + static_cast<std::size_t>(delay_) * n);
@@ -150,12 +157,8 @@ void BatchEnv::Step(const float* actions, double* commands, double* deposited, f
     }
     const double* chamber = Mix(e, u);
     const std::int64_t t = t_[e];
-    if (rewards) {
-      const color::Vec3<double> lab = km_.Lab(chamber);
-      const float* target = seq_[e].lab + t * 3;
-      const color::Vec3<double> tl = {target[0], target[1], target[2]};
-      rewards[e] = static_cast<float>(-color::DeltaE76(lab, tl));
-    }
+    if (rewards)
+      rewards[e] = static_cast<float>(-DepositDeltaE76(km_, chamber, seq_[e].lab + t * 3));
     if (commands) std::copy(u, u + n, commands + static_cast<std::size_t>(e) * n);
     if (deposited) std::copy(chamber, chamber + n, deposited + static_cast<std::size_t>(e) * n);
     t_[e] = t + 1;
@@ -167,8 +170,7 @@ void BatchEnv::PredictedChamber(int slot, double* m) const {
   const int n = n_;
   const double* s = state_.data() + static_cast<std::size_t>(slot) * state_size_;
   std::copy(s, s + n, m);
-  for (int r = 1; r <= delay_; ++r)
-    for (int i = 0; i < n; ++i) m[i] = keep_ * m[i] + xi_ * s[r * n + i];
+  for (int r = 1; r <= delay_; ++r) nozzle_kernel::MixInPlace(m, s + r * n, n, keep_, xi_);
 }
 
 void BatchEnv::Observe(int slot) {

@@ -118,6 +118,11 @@ class BatchEnv {
   std::vector<float> noise_;  // kMeanCommandSamples x materials
 };
 
+// The colour error of a deposit: CIE 1976 DeltaE (color::DeltaE76) between the Kubelka-Munk
+// colour of mixture m (materials values) and a target CIELAB triple. The environment's reward is
+// its negative; imitation's rollout error is its mean.
+double DepositDeltaE76(const KubelkaMunk& km, const double* m, const float* target_lab);
+
 // Samples of the fixed table behind SetMeanCommand (pairs e, -e).
 inline constexpr int kMeanCommandSamples = 32;
 

@@ -8,6 +8,7 @@
 
 #include "control/optimal.h"
 #include "print/nozzle.h"
+#include "print/nozzle_kernel.h"
 #include "util/error.h"
 
 namespace fusedep::learn {
@@ -48,10 +49,11 @@ void ExpertCommand(const KubelkaMunk& km, double xi, std::span<const float> targ
   std::fill(q, q + n * n, 0.0);
   std::vector<double> m(chamber.begin(), chamber.end());
   std::vector<double> jac(3 * n);
+  const double keep = 1.0 - xi;
   double gain = xi;  // d M_{t+n+j} / d u_t = xi (1 - xi)^j
   for (std::int64_t j = 0; j < count; ++j) {
     const double* v = best.w.data() + j * n;
-    for (int i = 0; i < n; ++i) m[i] = (1.0 - xi) * m[i] + xi * v[i];
+    nozzle_kernel::MixInPlace(m.data(), v, n, keep, xi);
     km.LabJacobian(m.data(), jac.data());
     const double g2 = gain * gain;
     for (int a = 0; a < n; ++a)
@@ -60,7 +62,7 @@ void ExpertCommand(const KubelkaMunk& km, double xi, std::span<const float> targ
         for (int c = 0; c < 3; ++c) s += jac[c * n + a] * jac[c * n + b];
         q[a * n + b] += g2 * s;
       }
-    gain *= 1.0 - xi;
+    gain *= keep;
   }
   if (plan) *plan = best;
 }

@@ -24,30 +24,13 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
-#include <vector>
 
-#include "color/kubelka_munk.h"
-#include "learn/config.h"
-#include "learn/data.h"
 #include "learn/networks.h"
 #include "learn/scoring.h"
 #include "learn/train.h"
-#include "print/nozzle.h"
+#include "learn/training.h"
 
 namespace fusedep::learn {
-
-struct ImitationSetup {
-  const TrainConfig* config = nullptr;
-  const KubelkaMunk* km = nullptr;
-  NozzleParams nozzle;
-  const Dataset* data = nullptr;
-  std::vector<std::int64_t> usable;  // images large enough for a crop
-  const std::vector<Crop>* validation = nullptr;
-  std::filesystem::path run_dir;
-  std::string config_json;
-  std::vector<std::string> material_names;
-  Score naive, shift;  // baselines on the validation crops, drawn in imitation.svg
-};
 
 struct ImitationResult {
   int rounds = 0;         // finished, in total
@@ -59,7 +42,8 @@ struct ImitationResult {
 // Runs the rounds (or, with `resume`, continues from imitation-checkpoint.bin), stopping after
 // `stop_after` rounds in total when positive. When all rounds are done the actor holds the best
 // round's parameters. Throws Error for an unusable checkpoint or data file.
-ImitationResult Imitate(const ImitationSetup& setup, ActorCritic& model, bool resume,
-                        int stop_after, const TrainProgressFn& progress);
+ImitationResult Imitate(const TrainingSetup& setup, const std::filesystem::path& run_dir,
+                        ActorCritic& model, bool resume, int stop_after,
+                        const TrainProgressFn& progress);
 
 }  // namespace fusedep::learn

@@ -3,11 +3,17 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 
+#include "control/controller.h"
+#include "eval/metrics.h"
 #include "learn/env.h"
+#include "print/path.h"
 #include "print/simulate.h"
 
 namespace fusedep::learn {
+
+double CappedPsnr(double psnr) { return std::isinf(psnr) ? kExactPsnr : psnr; }
 
 Score ScoreDeposits(const KubelkaMunk& km, const std::vector<Crop>& crops,
                     const std::vector<std::vector<double>>& deposited) {
@@ -20,42 +26,45 @@ Score ScoreDeposits(const KubelkaMunk& km, const std::vector<Crop>& crops,
     lab.resize(steps * 3);
     srgb.resize(steps * 3);
     MixtureColors(km, deposited[c], srgb, lab);
-    double se = 0;
+    // DeltaE76 of the deposits' float CIELAB (the simulator's colours) against the targets.
     for (std::size_t t = 0; t < steps; ++t) {
       double d2 = 0;
       for (int k = 0; k < 3; ++k) {
         const double dl = lab[t * 3 + k] - crops[c].lab[t * 3 + k];
         d2 += dl * dl;
-        const double ds =
-            std::clamp(static_cast<double>(srgb[t * 3 + k]), 0.0, 1.0) - crops[c].srgb[t * 3 + k];
-        se += ds * ds;
       }
       de_sum += std::sqrt(d2);
     }
     pixels += steps;
-    const double mse = se / static_cast<double>(steps * 3);
-    s.psnr += mse > 0 ? 10.0 * std::log10(1.0 / mse) : 100.0;
+    for (float& v : srgb) v = std::clamp(v, 0.0f, 1.0f);
+    s.psnr += CappedPsnr(Psnr(srgb, crops[c].srgb));
   }
   s.de76 = pixels ? de_sum / static_cast<double>(pixels) : 0;
   s.psnr = crops.empty() ? 0 : s.psnr / static_cast<double>(crops.size());
   return s;
 }
 
-// Naive (u_t = inverse_t) or shift rule (u_t = inverse_{t+n}) on the crops.
+// The naive controller or (shift) the delay controller without feedback, which is exactly the
+// shift rule u_t = inverse_{t+n}, on the crops.
 Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
                     const std::vector<Crop>& crops, bool shift) {
   const int n = km.materials();
+  ControllerOptions options;
+  options.delay.feedback = 0.0;
+  const std::unique_ptr<Controller> controller = MakeController(shift ? "delay" : "naive", options);
   std::vector<std::vector<double>> deposited(crops.size());
   for (std::size_t c = 0; c < crops.size(); ++c) {
-    const auto steps = static_cast<std::int64_t>(crops[c].lab.size() / 3);
-    std::vector<double> u(crops[c].inverse);
-    if (shift)
-      for (std::int64_t t = 0; t < steps; ++t) {
-        const std::int64_t p = std::min(t + nozzle.delay, steps - 1);
-        std::copy_n(crops[c].inverse.begin() + p * n, n, u.begin() + t * n);
-      }
-    deposited[c].resize(u.size());
-    NozzleForward<double>(nozzle, n, u, deposited[c]);
+    const Path path = Path::Serpentine(crops[c].width, crops[c].height);
+    Job job;
+    job.path = &path;
+    job.target_lab = crops[c].lab;
+    job.inverse = Mixtures(crops[c].inverse.size() / static_cast<std::size_t>(n), n);
+    job.inverse.w = crops[c].inverse;
+    job.km = &km;
+    job.nozzle = nozzle;
+    const Mixtures u = controller->Plan(job);
+    deposited[c].resize(u.w.size());
+    NozzleForward<double>(nozzle, n, u.w, deposited[c]);
   }
   return ScoreDeposits(km, crops, deposited);
 }

@@ -10,8 +10,15 @@
 
 namespace fusedep::learn {
 
-// Mean DeltaE76 over all pixels and mean PSNR over crops (sRGB clamped to [0, 1]; a crop
-// printed exactly counts 100 dB).
+// The PSNR that a crop printed exactly counts in a mean over crops: eval's Psnr is +infinity
+// there, which would make every mean infinite.
+inline constexpr double kExactPsnr = 100.0;
+
+// eval's Psnr (eval/metrics.h) with +infinity replaced by kExactPsnr.
+double CappedPsnr(double psnr);
+
+// Mean DeltaE76 over all pixels and mean PSNR over crops (eval's Psnr of the deposit's sRGB
+// clamped to [0, 1] against the crop's, capped by CappedPsnr).
 struct Score {
   double de76 = 0;
   double psnr = 0;
@@ -21,7 +28,8 @@ struct Score {
 Score ScoreDeposits(const KubelkaMunk& km, const std::vector<Crop>& crops,
                     const std::vector<std::vector<double>>& deposited);
 
-// Naive (u_t = inverse_t) or, with `shift`, the shift rule (u_t = inverse_{t+n}) on the crops.
+// The naive controller (u_t = inverse_t) or, with `shift`, the shift rule (u_t = inverse_{t+n}:
+// the delay controller with feedback 0) on the crops, each printed along its serpentine.
 Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
                     const std::vector<Crop>& crops, bool shift);
 

@@ -19,6 +19,7 @@ namespace {
 // Tolerance on the sum of a user-given default mixture.
 constexpr double kSumTolerance = 1e-6;
 
+using nozzle_kernel::AdjointMix;
 using nozzle_kernel::MixRow;
 
 // The batch kernels with a compile-time number of materials for 1 to kMaxMaterials, a runtime
@@ -59,7 +60,7 @@ void AdjointKernel(int n, std::int64_t steps, int delay, T keep, T xi, const T* 
   std::fill(du + tail * n, du + steps * n, T(0));
   for (std::int64_t t = steps - 1; t >= 0; --t) {
     const T* gt = g + t * n;
-    for (int i = 0; i < count; ++i) lambda[i] = gt[i] + keep * lambda[i];
+    for (int i = 0; i < count; ++i) lambda[i] = AdjointMix(keep, lambda[i], gt[i]);
     if (t >= delay) {
       T* out = du + (t - delay) * n;
       for (int i = 0; i < count; ++i) out[i] = xi * lambda[i];

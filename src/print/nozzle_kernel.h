@@ -1,6 +1,7 @@
 // The nozzle model's per-step arithmetic and a compile-time dispatch on the number of materials,
 // shared by every implementation of the recursion (the batch and streaming nozzle, the simulator,
-// the optimal controller) so that all of them compute the same bits.
+// the planners, the learning environment and its expert) so that all of them compute the same
+// bits.
 //
 // Internal to fusedep's libraries: the public model is print/nozzle.h.
 #pragma once
@@ -16,6 +17,26 @@ namespace fusedep::nozzle_kernel {
 template <class T>
 inline T Mix(T keep, T prev, T xi, T in) {
   return keep * prev + xi * in;
+}
+
+// One step of the adjoint (reverse-time) recursion for one material: lambda_t = g_t + keep *
+// lambda_{t+1}, the sensitivity to M_t through every later step (print/nozzle.h, NozzleAdjoint).
+template <class T>
+inline T AdjointMix(T keep, T next, T g) {
+  return g + keep * next;
+}
+
+// The command that makes one step deposit `target` exactly from the chamber `prev`, the inverse of
+// Mix: (target - keep * prev) / xi (the deadbeat; it may leave the simplex).
+template <class T>
+inline T Deadbeat(T keep, T prev, T xi, T target) {
+  return (target - keep * prev) / xi;
+}
+
+// One step for a row of n materials in place: chamber = Mix(chamber, in).
+template <class T>
+inline void MixInPlace(T* chamber, const T* in, int n, T keep, T xi) {
+  for (int i = 0; i < n; ++i) chamber[i] = Mix(keep, chamber[i], xi, in[i]);
 }
 
 // One step for a row of kN materials (n when kN == 0, a runtime length): out = Mix(prev, in).

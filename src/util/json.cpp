@@ -2,6 +2,9 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
+#include <limits>
+
 #include "util/error.h"
 
 namespace fusedep {
@@ -46,6 +49,60 @@ std::string JsonBrief(const json& value) {
 
 std::string DumpJson(const json& value, int indent) {
   return value.dump(indent, ' ', /*ensure_ascii=*/false, json::error_handler_t::replace);
+}
+
+JsonField::JsonField(const json& document, std::string name)
+    : value_(&document), name_(std::move(name)), root_(true) {}
+
+const json& JsonField::Require(bool (json::*is_kind)() const noexcept, const char* kind) const {
+  if (!value_) throw Error(fmt::format("{} is missing", name_));
+  if (!(value_->*is_kind)())
+    throw Error(fmt::format("{} must be {}, not {}", name_, kind, JsonBrief(*value_)));
+  return *value_;
+}
+
+JsonField JsonField::operator[](std::string_view key) const {
+  const json& object = Require(&json::is_object, "an object");
+  const std::string name =
+      root_ ? fmt::format("{} field \"{}\"", name_, key) : fmt::format("{}[\"{}\"]", name_, key);
+  const auto it = object.find(key);
+  return JsonField(it == object.end() ? nullptr : &*it, name);
+}
+
+JsonField JsonField::operator[](std::size_t index) const {
+  const json& array = Require(&json::is_array, "an array");
+  return JsonField(index < array.size() ? &array[index] : nullptr,
+                   fmt::format("{}[{}]", name_, index));
+}
+
+std::size_t JsonField::size() const { return Require(&json::is_array, "an array").size(); }
+
+bool JsonField::Bool() const { return Require(&json::is_boolean, "true or false").get<bool>(); }
+
+std::int64_t JsonField::Integer() const {
+  const json& v = Require(&json::is_number_integer, "an integer");
+  if (v.is_number_unsigned() &&
+      v.get<std::uint64_t>() > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
+    throw Error(fmt::format("{} is out of range: {}", name_, JsonBrief(v)));
+  return v.get<std::int64_t>();
+}
+
+std::uint64_t JsonField::Unsigned() const {
+  const json& v = Require(&json::is_number_integer, "a non-negative integer");
+  if (!v.is_number_unsigned() && v.get<std::int64_t>() < 0)
+    throw Error(fmt::format("{} must be a non-negative integer, not {}", name_, JsonBrief(v)));
+  return v.get<std::uint64_t>();
+}
+
+double JsonField::Number() const { return Require(&json::is_number, "a number").get<double>(); }
+
+double JsonField::NumberOrNull() const {
+  if (value_ && value_->is_null()) return std::numeric_limits<double>::quiet_NaN();
+  return Require(&json::is_number, "a number or null").get<double>();
+}
+
+std::string JsonField::String() const {
+  return Require(&json::is_string, "a string").get<std::string>();
 }
 
 }  // namespace fusedep

@@ -1,6 +1,8 @@
 // JSON that a user hands fusedep: parsed within bounds, described briefly in messages, and
 // written without failing on file names that are not UTF-8.
 #pragma once
+#include <cstddef>
+#include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
@@ -24,5 +26,44 @@ std::string JsonBrief(const nlohmann::json& value);
 // value.dump(indent) with any byte sequence that is not UTF-8 (a file name from the command line
 // or a folder listing) replaced by U+FFFD instead of throwing.
 std::string DumpJson(const nlohmann::json& value, int indent = -1);
+
+// A checked view of one value inside a parsed JSON document, for reading files field by field:
+// every accessor checks that the value is there and of the kind asked for, and otherwise throws
+// Error naming the value, e.g. `checkpoint F: metadata field "rows"[2][4] must be a number, not
+// "x"` or `... field "iteration" is missing`. Never a JSON exception. The document must outlive
+// the view.
+class JsonField {
+ public:
+  // The whole document, named `name` in messages (e.g. "checkpoint F: metadata").
+  JsonField(const nlohmann::json& document, std::string name);
+
+  // A field of this object, or an element of this array; a missing one is reported when read.
+  // Throws if this value is missing or not an object (an array).
+  JsonField operator[](std::string_view key) const;
+  JsonField operator[](std::size_t index) const;
+
+  bool present() const { return value_ != nullptr; }
+  const std::string& name() const { return name_; }
+  // The elements of an array.
+  std::size_t size() const;
+
+  bool Bool() const;
+  std::int64_t Integer() const;
+  std::uint64_t Unsigned() const;
+  double Number() const;
+  // A number, or NaN for null (how fusedep writes a value that was not measured).
+  double NumberOrNull() const;
+  std::string String() const;
+
+ private:
+  JsonField(const nlohmann::json* value, std::string name)
+      : value_(value), name_(std::move(name)) {}
+  const nlohmann::json& Require(bool (nlohmann::json::*is_kind)() const noexcept,
+                                const char* kind) const;
+
+  const nlohmann::json* value_;
+  std::string name_;
+  bool root_ = false;
+};
 
 }  // namespace fusedep
