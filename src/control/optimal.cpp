@@ -786,9 +786,9 @@ class GaussNewtonSolver {
 };
 
 // Calls f(std::integral_constant<int, K>) with K = materials, 2 to kMaxMaterials.
-// (The chamber steps in this file are written out as keep * state + xi * command, the arithmetic
-// of nozzle_kernel::Mix; calling Mix itself here was measured to change how GCC contracts some of
-// them into FMAs, and so the optimum's last bits, so they stay inline.)
+// (The chamber steps in this file, forward, linearised and adjoint, are nozzle_kernel's Mix and
+// AdjointMix. Which product of a step GCC fuses into an FMA can depend on the loop around it;
+// bench/compare-outputs.sh checks that the optimum's bits are those of the previous release.)
 template <class F>
 decltype(auto) DispatchMaterials(int materials, F&& f) {
   using Result = decltype(f(std::integral_constant<int, 2>{}));
