@@ -17,11 +17,9 @@ using nlohmann::json;
 
 namespace {
 
-int IntIn(const JsonField& f, std::int64_t lo, std::int64_t hi) {
-  const std::int64_t v = f.Integer();
-  if (v < lo || v > hi)
-    throw Error(fmt::format("{} = {} is outside [{}, {}]", f.name(), v, lo, hi));
-  return static_cast<int>(v);
+// A non-negative int field.
+int Count(const JsonField& f) {
+  return static_cast<int>(f.IntegerIn(0, std::numeric_limits<int>::max()));
 }
 
 json CommonJson(const CheckpointMeta& m) {
@@ -83,7 +81,7 @@ CurveRow CurveRowFromJson(const JsonField& j) {
   r.explained_variance = j[11].NumberOrNull();
   r.learning_rate = j[12].NumberOrNull();
   r.entropy_coef = j[13].NumberOrNull();
-  r.epochs = IntIn(j[14], 0, std::numeric_limits<int>::max());
+  r.epochs = Count(j[14]);
   return r;
 }
 
@@ -94,7 +92,7 @@ json RowJson(const ImitationRow& r) {
 
 ImitationRow ImitationRowFromJson(const JsonField& j) {
   ImitationRow r;
-  r.round = IntIn(j[0], 0, std::numeric_limits<int>::max());
+  r.round = Count(j[0]);
   r.samples = j[1].Integer();
   r.expert_share = j[2].Number();
   r.rollout_de76 = j[3].Number();
@@ -143,7 +141,7 @@ std::vector<std::string> UnpackImitationCheckpoint(std::string_view bytes,
       UnpackParts(bytes, kImitationMagic, kImitationVersion, 2, origin);
   ReadMeta(parts[0], origin, [&](const JsonField& j) {
     ReadCommon(j, meta);
-    meta.round = IntIn(j["round"], 0, std::numeric_limits<int>::max());
+    meta.round = Count(j["round"]);
     meta.best = {j["best_de76"].Number(), j["best_psnr"].Number()};
     meta.rows = ReadRows<ImitationRow>(j["rows"], ImitationRowFromJson);
   });

@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -15,24 +16,18 @@ namespace {
 
 using nlohmann::json;
 
-// Reads keys present in `doc` into fields, with the type of the field, and records which keys
-// it knew.
+// Reads keys present in `doc` into fields, with the type of the field (util/json.h's checked
+// reads: a wrong type is an Error naming the file and the key), and records which keys it knew.
 class Reader {
  public:
-  Reader(const json& doc, std::string origin) : doc_(doc), origin_(std::move(origin)) {}
+  Reader(const json& doc, std::string origin)
+      : doc_(doc), origin_(std::move(origin)), root_(doc_, origin_) {}
 
   template <class T>
   void operator()(const char* key, T& field) {
     known_.insert(key);
-    auto it = doc_.find(key);
-    if (it == doc_.end()) return;
-    try {
-      Read(*it, field);
-    } catch (const json::exception& e) {
-      throw Error(fmt::format("{}: key \"{}\": {}", origin_, key, e.what()));
-    } catch (const Error& e) {
-      throw Error(fmt::format("{}: key \"{}\": {}", origin_, key, e.what()));
-    }
+    const JsonField value = root_[key];
+    if (value.present()) Read(value, field);
   }
 
   void CheckUnknown() const {
@@ -43,59 +38,41 @@ class Reader {
   }
 
  private:
-  static void Read(const json& v, bool& f) {
-    if (!v.is_boolean()) throw Error("expected true or false");
-    f = v.get<bool>();
+  static int Int(const JsonField& v) {
+    return static_cast<int>(
+        v.IntegerIn(std::numeric_limits<int>::min(), std::numeric_limits<int>::max()));
   }
-  static void Read(const json& v, int& f) {
-    if (!v.is_number_integer()) throw Error("expected an integer");
-    const auto x = v.get<std::int64_t>();
-    if (x < -(1ll << 31) || x >= (1ll << 31)) throw Error("integer out of range");
-    f = static_cast<int>(x);
-  }
-  static void Read(const json& v, std::int64_t& f) {
-    if (!v.is_number_integer()) throw Error("expected an integer");
-    f = v.get<std::int64_t>();
-  }
-  static void Read(const json& v, std::uint64_t& f) {
-    if (!v.is_number_unsigned()) throw Error("expected a non-negative integer");
-    f = v.get<std::uint64_t>();
-  }
-  static void Read(const json& v, double& f) {
-    if (!v.is_number()) throw Error("expected a number");
-    f = v.get<double>();
-  }
-  static void Read(const json& v, std::string& f) {
-    if (!v.is_string()) throw Error("expected a string");
-    f = v.get<std::string>();
-  }
-  static void Read(const json& v, std::vector<std::string>& f) {
-    if (!v.is_array()) throw Error("expected an array of strings");
-    f.clear();
-    for (const auto& s : v) {
-      if (!s.is_string()) throw Error("expected an array of strings");
-      f.push_back(s.get<std::string>());
+  template <class Parse>
+  static auto Named(const JsonField& v, Parse parse) {
+    const std::string name = v.String();
+    try {
+      return parse(name);
+    } catch (const Error& e) {
+      throw Error(fmt::format("{}: {}", v.name(), e.what()));
     }
   }
-  static void Read(const json& v, std::vector<int>& f) {
-    if (!v.is_array()) throw Error("expected an array of integers");
+  static void Read(const JsonField& v, bool& f) { f = v.Bool(); }
+  static void Read(const JsonField& v, int& f) { f = Int(v); }
+  static void Read(const JsonField& v, std::int64_t& f) { f = v.Integer(); }
+  static void Read(const JsonField& v, std::uint64_t& f) { f = v.Unsigned(); }
+  static void Read(const JsonField& v, double& f) { f = v.Number(); }
+  static void Read(const JsonField& v, std::string& f) { f = v.String(); }
+  static void Read(const JsonField& v, std::vector<std::string>& f) {
+    const std::size_t count = v.size();
     f.clear();
-    for (const auto& s : v) {
-      if (!s.is_number_integer()) throw Error("expected an array of integers");
-      f.push_back(s.get<int>());
-    }
+    for (std::size_t k = 0; k < count; ++k) f.push_back(v[k].String());
   }
-  static void Read(const json& v, ActionMode& f) {
-    if (!v.is_string()) throw Error("expected a string");
-    f = ParseActionMode(v.get<std::string>());
+  static void Read(const JsonField& v, std::vector<int>& f) {
+    const std::size_t count = v.size();
+    f.clear();
+    for (std::size_t k = 0; k < count; ++k) f.push_back(Int(v[k]));
   }
-  static void Read(const json& v, Activation& f) {
-    if (!v.is_string()) throw Error("expected a string");
-    f = ParseActivation(v.get<std::string>());
-  }
+  static void Read(const JsonField& v, ActionMode& f) { f = Named(v, ParseActionMode); }
+  static void Read(const JsonField& v, Activation& f) { f = Named(v, ParseActivation); }
 
   const json& doc_;
   std::string origin_;
+  JsonField root_;
   std::set<std::string> known_;
 };
 

@@ -67,61 +67,40 @@ json InfoToJson(const PolicyInfo& info, const std::vector<TensorData>& tensors) 
   return j;
 }
 
-// Reads an integer field within [lo, hi].
-int IntField(const json& j, const char* key, int lo, int hi) {
-  if (!j.contains(key) || !j[key].is_number_integer())
-    throw Error(fmt::format("metadata field \"{}\" is missing or not an integer", key));
-  const auto v = j[key].get<std::int64_t>();
-  if (v < lo || v > hi)
-    throw Error(fmt::format("metadata field \"{}\" = {} is outside [{}, {}]", key, v, lo, hi));
-  return static_cast<int>(v);
-}
+// An integer field within [lo, hi].
+int IntIn(const JsonField& f, int lo, int hi) { return static_cast<int>(f.IntegerIn(lo, hi)); }
 
-bool BoolField(const json& j, const char* key) {
-  if (!j.contains(key) || !j[key].is_boolean())
-    throw Error(fmt::format("metadata field \"{}\" is missing or not true/false", key));
-  return j[key].get<bool>();
-}
-
-std::string StringField(const json& j, const char* key) {
-  if (!j.contains(key) || !j[key].is_string())
-    throw Error(fmt::format("metadata field \"{}\" is missing or not a string", key));
-  return j[key].get<std::string>();
-}
-
-PolicyInfo InfoFromJson(const json& j) {
-  if (!j.is_object() || StringField(j, "format") != "fusedep-policy")
+PolicyInfo InfoFromJson(const JsonField& j) {
+  if (j["format"].String() != "fusedep-policy")
     throw Error("metadata \"format\" is not fusedep-policy");
   PolicyInfo info;
   ObservationSpec& o = info.observation;
-  o.materials = IntField(j, "materials", 1, kMaxMaterials);
-  o.delay = IntField(j, "delay", 0, 64);
-  o.window = IntField(j, "window", 1, 256);
-  o.window_offset = IntField(j, "window_offset", 0, 256);
-  o.nozzle_state = BoolField(j, "nozzle_state");
-  o.observe_inverse = BoolField(j, "observe_inverse");
-  o.action = ParseActionMode(StringField(j, "action"));
-  info.network.activation = ParseActivation(StringField(j, "activation"));
-  info.mean_command = BoolField(j, "mean_command");
-  info.network.hidden = IntField(j, "hidden", 1, 8192);
-  if (!j.contains("channels") || !j["channels"].is_array() || j["channels"].size() != 3)
+  o.materials = IntIn(j["materials"], 1, kMaxMaterials);
+  o.delay = IntIn(j["delay"], 0, 64);
+  o.window = IntIn(j["window"], 1, 256);
+  o.window_offset = IntIn(j["window_offset"], 0, 256);
+  o.nozzle_state = j["nozzle_state"].Bool();
+  o.observe_inverse = j["observe_inverse"].Bool();
+  o.action = ParseActionMode(j["action"].String());
+  info.network.activation = ParseActivation(j["activation"].String());
+  info.mean_command = j["mean_command"].Bool();
+  info.network.hidden = IntIn(j["hidden"], 1, 8192);
+  const JsonField channels = j["channels"];
+  if (channels.size() != 3)
     throw Error("metadata field \"channels\" must list three filter counts");
   info.network.channels.clear();
-  for (const auto& c : j["channels"]) {
-    if (!c.is_number_integer() || c.get<std::int64_t>() < 1 || c.get<std::int64_t>() > 1024)
-      throw Error("metadata field \"channels\" holds an invalid filter count");
-    info.network.channels.push_back(c.get<int>());
-  }
-  if (!j.contains("xi") || !j["xi"].is_number()) throw Error("metadata field \"xi\" is missing");
-  info.xi = j["xi"].get<double>();
+  for (std::size_t k = 0; k < 3; ++k) info.network.channels.push_back(IntIn(channels[k], 1, 1024));
+  info.xi = j["xi"].Number();
   if (!(info.xi > 0 && info.xi <= 1)) throw Error("metadata field \"xi\" is outside (0, 1]");
-  if (j.contains("material_names") && j["material_names"].is_array())
-    for (const auto& n : j["material_names"])
-      if (n.is_string()) info.material_names.push_back(n.get<std::string>());
+  // Optional: names that are not strings are skipped, as policies written before them had none.
+  const JsonField names = j["material_names"];
+  if (names.present() && names.value().is_array())
+    for (std::size_t k = 0; k < names.size(); ++k)
+      if (names[k].value().is_string()) info.material_names.push_back(names[k].String());
   if (!info.material_names.empty() && static_cast<int>(info.material_names.size()) != o.materials)
     throw Error("metadata lists a different number of material names than materials");
-  if (j.contains("config")) info.config_json = j["config"].dump(2);
-  if (j.contains("summary")) info.summary_json = j["summary"].dump(2);
+  if (j["config"].present()) info.config_json = j["config"].value().dump(2);
+  if (j["summary"].present()) info.summary_json = j["summary"].value().dump(2);
   return info;
 }
 
@@ -219,7 +198,7 @@ Policy ParsePolicy(const std::string& bytes, const std::string& origin) {
   PolicyInfo info;
   std::vector<TensorShape> expected;
   try {
-    info = InfoFromJson(meta);
+    info = InfoFromJson(JsonField(meta, "metadata"));
     expected = NetShapes(info.observation, info.network, info.observation.materials, true);
   } catch (const Error& e) {
     throw fail(e.what());
@@ -234,13 +213,14 @@ Policy ParsePolicy(const std::string& bytes, const std::string& origin) {
   std::size_t pos = head + meta_len;
   const std::size_t data_end = bytes.size() - 8;
   for (std::size_t k = 0; k < expected.size(); ++k) {
-    const json& t = meta["tensors"][k];
+    const JsonField t = JsonField(meta, "metadata")["tensors"][k];
     TensorData d;
     try {
-      d.name = t.at("name").get<std::string>();
-      d.shape = t.at("shape").get<std::vector<std::int64_t>>();
-    } catch (const json::exception&) {
-      throw fail(fmt::format("tensor entry {} is malformed", k));
+      d.name = t["name"].String();
+      const JsonField shape = t["shape"];
+      for (std::size_t i = 0; i < shape.size(); ++i) d.shape.push_back(shape[i].Integer());
+    } catch (const Error& e) {
+      throw fail(e.what());
     }
     if (d.name != expected[k].name || d.shape != expected[k].shape)
       throw fail(fmt::format(

@@ -75,6 +75,11 @@ JsonField JsonField::operator[](std::size_t index) const {
                    fmt::format("{}[{}]", name_, index));
 }
 
+const json& JsonField::value() const {
+  if (!value_) throw Error(fmt::format("{} is missing", name_));
+  return *value_;
+}
+
 std::size_t JsonField::size() const { return Require(&json::is_array, "an array").size(); }
 
 bool JsonField::Bool() const { return Require(&json::is_boolean, "true or false").get<bool>(); }
@@ -85,6 +90,12 @@ std::int64_t JsonField::Integer() const {
       v.get<std::uint64_t>() > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
     throw Error(fmt::format("{} is out of range: {}", name_, JsonBrief(v)));
   return v.get<std::int64_t>();
+}
+
+std::int64_t JsonField::IntegerIn(std::int64_t lo, std::int64_t hi) const {
+  const std::int64_t v = Integer();
+  if (v < lo || v > hi) throw Error(fmt::format("{} = {} is outside [{}, {}]", name_, v, lo, hi));
+  return v;
 }
 
 std::uint64_t JsonField::Unsigned() const {

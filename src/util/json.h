@@ -43,12 +43,16 @@ class JsonField {
   JsonField operator[](std::size_t index) const;
 
   bool present() const { return value_ != nullptr; }
+  // The value itself, of any kind (throws if missing).
+  const nlohmann::json& value() const;
   const std::string& name() const { return name_; }
   // The elements of an array.
   std::size_t size() const;
 
   bool Bool() const;
   std::int64_t Integer() const;
+  // An integer within [lo, hi].
+  std::int64_t IntegerIn(std::int64_t lo, std::int64_t hi) const;
   std::uint64_t Unsigned() const;
   double Number() const;
   // A number, or NaN for null (how fusedep writes a value that was not measured).
