@@ -51,7 +51,7 @@ endif()
 configure_file(src/util/version.h.in ${CMAKE_BINARY_DIR}/generated/fusedep/version.h @ONLY)
 
 # Each folder under src/ is one library layer; a layer depends only on the layers before it.
-set(FUSEDEP_LAYERS util image color print control learn eval)
+set(FUSEDEP_LAYERS util image color print control learn eval paint)
 set(FUSEDEP_LIBS "")
 foreach(layer IN LISTS FUSEDEP_LAYERS)
   file(GLOB layer_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${layer}/*.cpp)

@@ -181,6 +181,7 @@ void RegisterGamutCommand(CLI::App& app);
 void RegisterSimulateCommand(CLI::App& app);
 void RegisterPrintCommand(CLI::App& app);
 void RegisterEvalCommand(CLI::App& app);
+void RegisterPaintCommand(CLI::App& app);
 #ifdef FUSEDEP_HAS_LEARN
 void RegisterTrainCommand(CLI::App& app);
 void RegisterLearnedController();  // adds "learned" to the controller registry

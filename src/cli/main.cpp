@@ -44,6 +44,7 @@ int main(int argc, char** argv) {
   fusedep::cli::RegisterSimulateCommand(app);
   fusedep::cli::RegisterPrintCommand(app);
   fusedep::cli::RegisterEvalCommand(app);
+  fusedep::cli::RegisterPaintCommand(app);
   fusedep::cli::RegisterCliControllers();
 #ifdef FUSEDEP_HAS_LEARN
   fusedep::cli::RegisterTrainCommand(app);

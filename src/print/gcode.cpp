@@ -13,18 +13,17 @@
 #include <string_view>
 
 #include "fusedep/version.h"
+#include "print/mix_command.h"
 #include "util/error.h"
 
 namespace fusedep {
 
 namespace {
 
-constexpr int kMaxMarlinChannels = 6;
-constexpr const char* kMarlinLetters = "ABCDHI";  // Marlin's mixing parameter letters, in order
-constexpr int kEDecimals = 7;                     // decimals of printed E (0.1 um of filament)
-constexpr int kXyzDecimals = 3;                   // decimals of printed X Y Z (1 um)
-constexpr double kNegativeSlack = 1e-9;           // tolerated negative round-off, clamped to 0
-constexpr double kSumSlack = 1e-6;                // tolerated deviation of a row sum from 1
+constexpr int kEDecimals = 7;            // decimals of printed E (0.1 um of filament)
+constexpr int kXyzDecimals = 3;          // decimals of printed X Y Z (1 um)
+constexpr double kNegativeSlack = 1e-9;  // tolerated negative round-off, clamped to 0
+constexpr double kSumSlack = 1e-6;       // tolerated deviation of a row sum from 1
 
 // A straight run of the path: `count` steps from `first`, each one pitch in the bed direction
 // (dx, dy) (a row of the serpentine; rows grow towards -y, so dy = -drow).
@@ -52,98 +51,11 @@ struct MovePlan {
   }
 };
 
-std::int64_t Pow10(int decimals) {
-  std::int64_t p = 1;
-  for (int i = 0; i < decimals; ++i) p *= 10;
-  return p;
-}
-
-// Appends `units` * 10^-decimals as the shortest exact decimal ("0.25", "1", "0", "-0.0003"),
-// with std::to_chars into a stack buffer: this runs several times per move.
-void AppendUnits(std::string& out, std::int64_t units, int decimals) {
-  char buf[48];
-  char* p = buf;
-  char* const end = buf + sizeof buf;
-  const std::int64_t scale = Pow10(decimals);
-  std::uint64_t a = static_cast<std::uint64_t>(units);
-  if (units < 0) {
-    *p++ = '-';
-    a = 0 - a;
-  }
-  p = std::to_chars(p, end, a / static_cast<std::uint64_t>(scale)).ptr;
-  std::uint64_t frac = a % static_cast<std::uint64_t>(scale);
-  if (frac != 0) {
-    int digits = decimals;
-    while (frac % 10 == 0) {
-      frac /= 10;
-      --digits;
-    }
-    *p++ = '.';
-    char f[24];
-    const int len = static_cast<int>(std::to_chars(f, f + sizeof f, frac).ptr - f);
-    for (int i = len; i < digits; ++i) *p++ = '0';  // zero-padded to `digits`
-    p = std::copy(f, f + len, p);
-  }
-  out.append(buf, static_cast<std::size_t>(p - buf));
-}
-
-std::string FormatUnits(std::int64_t units, int decimals) {
-  std::string out;
-  AppendUnits(out, units, decimals);
-  return out;
-}
-
 std::int64_t CoordUnits(double mm) {
   return std::llround(mm * static_cast<double>(Pow10(kXyzDecimals)));
 }
 
 std::string FormatCoord(double mm) { return FormatUnits(CoordUnits(mm), kXyzDecimals); }
-
-// Rounds a mixture (entries >= 0, any positive sum) to integer units of 10^-decimals that sum to
-// exactly 10^decimals (largest-remainder method); each entry moves by less than one unit.
-// Writes mix.size() values to `units`; `remainder` and `order` are scratch of that size (kept by
-// the caller, so that rounding a million moves allocates nothing).
-void RoundMix(std::span<const double> mix, int decimals, std::int64_t* units, double* remainder,
-              std::size_t* order) {
-  const std::int64_t total = Pow10(decimals);
-  const double sum = std::accumulate(mix.begin(), mix.end(), 0.0);
-  const std::size_t n = mix.size();
-  std::int64_t assigned = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const double scaled = mix[i] / sum * static_cast<double>(total);
-    units[i] = static_cast<std::int64_t>(std::floor(scaled));
-    remainder[i] = scaled - static_cast<double>(units[i]);
-    assigned += units[i];
-  }
-  // Indices by decreasing remainder, ties in index order (a stable insertion sort: the same
-  // order as std::stable_sort with remainder[a] > remainder[b], for a handful of entries).
-  for (std::size_t i = 0; i < n; ++i) {
-    std::size_t j = i;
-    while (j > 0 && remainder[order[j - 1]] < remainder[i]) {
-      order[j] = order[j - 1];
-      --j;
-    }
-    order[j] = i;
-  }
-  // Leftover units number fewer than the entries (floors lose < 1 each); a float excess of at
-  // most one unit is taken back from the smallest remainder that has a unit to give.
-  for (std::size_t k = 0; assigned < total; ++k, ++assigned) ++units[order[k % n]];
-  for (std::size_t k = n; assigned > total && k-- > 0;) {
-    if (units[order[k]] > 0) {
-      --units[order[k]];
-      --assigned;
-    }
-  }
-}
-
-// The same, returning the units (for the few mixes of a strata layer).
-std::vector<std::int64_t> RoundMix(const std::vector<double>& mix, int decimals) {
-  std::vector<std::int64_t> units(mix.size());
-  std::vector<double> remainder(mix.size());
-  std::vector<std::size_t> order(mix.size());
-  RoundMix(mix, decimals, units.data(), remainder.data(), order.data());
-  return units;
-}
 
 // The material names: one per channel, printable, within the flavour's channel limit.
 void ValidateNames(const std::vector<std::string>& names, GcodeFlavor flavor) {
@@ -284,7 +196,7 @@ MovePlan PlanMoves(const PrinterDescription& printer, const Path& path, const Mi
 class Writer {
  public:
   Writer(const PrinterDescription& printer, const Path& path, GcodeFlavor flavor)
-      : p_(printer), path_(path), flavor_(flavor) {}
+      : p_(printer), path_(path), flavor_(flavor), dialect_(MixDialectOf(printer, flavor)) {}
 
   double X(int col) const { return p_.origin[0] + col * p_.pixel_pitch; }
   double Y(int row) const { return p_.origin[1] + (path_.height() - 1 - row) * p_.pixel_pitch; }
@@ -326,41 +238,10 @@ class Writer {
   }
 
   // Appends the mix: " A.. B.." (Marlin) or "f1:f2:.." (RepRapFirmware).
-  void AppendMix(std::span<const std::int64_t> units) {
-    for (std::size_t i = 0; i < units.size(); ++i) {
-      if (flavor_ == GcodeFlavor::kRrf) {
-        if (i) out_ += ':';
-      } else {
-        out_ += ' ';
-        out_ += kMarlinLetters[i];
-      }
-      AppendUnits(out_, units[i], p_.mix_decimals);
-    }
-  }
+  void AppendMix(std::span<const std::int64_t> units) { AppendMixWords(out_, dialect_, units); }
 
   // The line(s) that set the mix before a move, for flavours that set it on its own line.
-  void SetMix(std::span<const std::int64_t> units) {
-    if (flavor_ == GcodeFlavor::kRrf) {
-      out_ += "M567 P";
-      AppendInt(p_.rrf_tool);
-      out_ += " E";
-      AppendMix(units);
-      out_ += '\n';
-    } else if (p_.marlin_mixing == MarlinMixing::kM165) {
-      out_ += "M165";
-      AppendMix(units);
-      out_ += '\n';
-    } else if (p_.marlin_mixing == MarlinMixing::kM163) {
-      for (std::size_t i = 0; i < units.size(); ++i) {
-        out_ += "M163 S";
-        AppendInt(static_cast<std::int64_t>(i));
-        out_ += " P";
-        AppendUnits(out_, units[i], p_.mix_decimals);
-        out_ += '\n';
-      }
-      Line("M164");
-    }
-  }
+  void SetMix(std::span<const std::int64_t> units) { AppendMixCommand(out_, dialect_, units); }
 
   // One printing move: "G1 X.. Y.. E.." (and the mix, in mode g1).
   void Move(std::int64_t x_units, std::int64_t y_units, std::int64_t e_units,
@@ -389,7 +270,7 @@ class Writer {
           "; flavour: marlin (mixing extruder, mix via {}{})", MarlinMixingName(p_.marlin_mixing),
           p_.marlin_mixing == MarlinMixing::kM163 ? " + M164" : ", needs DIRECT_MIXING_IN_G1"));
       for (std::size_t i = 0; i < names.size(); ++i)
-        Line(fmt::format("; channel {} (mixing stepper {}): {}", kMarlinLetters[i], i + 1,
+        Line(fmt::format("; channel {} (mixing stepper {}): {}", kMarlinMixLetters[i], i + 1,
                          names[i]));
     } else {
       Line(
@@ -428,6 +309,7 @@ class Writer {
   const PrinterDescription& p_;
   const Path& path_;
   GcodeFlavor flavor_;
+  MixDialect dialect_;
   std::string out_;
 };
 

@@ -1,0 +1,42 @@
+// Where a painted object's colour comes from: a colour per point of the object (mm, machine
+// coordinates), as linear-sRGB reflectance in [0, 1]^3.
+//
+// Sources, by their command-line spec (`fusedep paint --color SPEC`):
+//   gradient:z:C1,C2[,...]           colours evenly spaced from the object's lowest to highest Z
+//                                    (linear interpolation in linear light between neighbours)
+//   gradient:DX,DY,DZ:C1,C2[,...]    the same along a direction (its extent over the object)
+//   image:FILE[:VIEW]                an image projected onto the object; VIEW is where it is
+//                                    projected from: -y (the front, default), +y, -x, +x, +z
+//                                    (the top), -z, or cylinder
+// Colours are hex sRGB, "#rrggbb" or "rrggbb". Planar projections stretch the image over the
+// object's bounding box as seen from VIEW (image right and down are, from -y: +x and -z; +y: -x,
+// -z; -x: -y, -z; +x: +y, -z; +z: +x, -y; -z: -x, -y) and colour every point by the image pixel
+// it projects onto (bilinear in linear light). "cylinder" wraps the image once around the
+// vertical axis through the box's centre: the image's middle column faces -y, columns grow
+// counter-clockwise seen from above, row 0 at the top of the box.
+#pragma once
+#include <array>
+#include <memory>
+#include <string>
+
+namespace fusedep {
+
+struct Box {
+  std::array<double, 3> lo{}, hi{};  // mm
+};
+
+class ColorSource {
+ public:
+  virtual ~ColorSource() = default;
+  // Linear-sRGB colour at point p (mm).
+  virtual std::array<double, 3> At(const std::array<double, 3>& p) const = 0;
+  // The direction the source is best seen from (unit vector towards the viewer): the preview's
+  // first view.
+  virtual std::array<double, 3> View() const = 0;
+};
+
+// Parses a spec (above) for an object with bounding box `box`. Throws Error naming the problem
+// (unknown kind or view, bad colour, an unreadable image).
+std::unique_ptr<ColorSource> MakeColorSource(const std::string& spec, const Box& box);
+
+}  // namespace fusedep

@@ -1,0 +1,106 @@
+// The nozzle in physical units: the file, and its exact sampling at equal-volume steps.
+#include "paint/nozzle_units.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "util/error.h"
+#include "util/files.h"
+#include "util/json.h"
+
+namespace fusedep {
+
+namespace {
+
+double Volume(const nlohmann::json& j, const char* key, const std::string& source, bool zero_ok) {
+  if (!j.contains(key)) throw Error(fmt::format("{}: '{}' is missing (mm^3)", source, key));
+  const auto& v = j.at(key);
+  if (!v.is_number())
+    throw Error(fmt::format("{}: '{}' must be a number (mm^3), not {}", source, key, JsonBrief(v)));
+  const double x = v.get<double>();
+  if (!std::isfinite(x) || x < 0 || (!zero_ok && x == 0) || x > kMaxNozzleVolume)
+    throw Error(fmt::format("{}: '{}' is {}; it must be {} 0 and at most {} mm^3", source, key, x,
+                            zero_ok ? ">=" : ">", kMaxNozzleVolume));
+  return x;
+}
+
+}  // namespace
+
+VolumeNozzle VolumeNozzleFromJson(const nlohmann::json& j, const std::string& source) {
+  if (!j.is_object()) throw Error(fmt::format("{}: a nozzle file is a JSON object", source));
+  for (const auto& [key, value] : j.items()) {
+    if (key != "mixing_volume" && key != "dead_volume" && key != "default_mixture" &&
+        key != "name" && key != "notes")
+      throw Error(fmt::format(
+          "{}: unknown key '{}' (valid: mixing_volume, dead_volume, default_mixture, name, notes)",
+          source, key));
+    (void)value;
+  }
+  VolumeNozzle n;
+  n.mixing_volume = Volume(j, "mixing_volume", source, false);
+  n.dead_volume = Volume(j, "dead_volume", source, true);
+  if (j.contains("name")) {
+    if (!j.at("name").is_string()) throw Error(fmt::format("{}: 'name' must be a string", source));
+    n.name = j.at("name").get<std::string>();
+  }
+  if (j.contains("default_mixture")) {
+    const auto& m = j.at("default_mixture");
+    if (!m.is_array()) throw Error(fmt::format("{}: 'default_mixture' must be an array", source));
+    for (const auto& v : m) {
+      if (!v.is_number())
+        throw Error(fmt::format("{}: 'default_mixture' holds {}", source, JsonBrief(v)));
+      n.default_mixture.push_back(v.get<double>());
+    }
+  }
+  return n;
+}
+
+VolumeNozzle LoadVolumeNozzle(const std::string& path) {
+  return VolumeNozzleFromJson(ParseJson(ReadFile(path, kMaxJsonFileBytes), path, true), path);
+}
+
+std::string DefaultNozzlePath() { return DataFile("nozzles/default.json").string(); }
+
+NozzleParams StepNozzle(const VolumeNozzle& nozzle, double step_volume) {
+  if (!(step_volume > 0) || !std::isfinite(step_volume))
+    throw Error(fmt::format("nozzle: step volume {} mm^3 must be > 0", step_volume));
+  NozzleParams p;
+  p.xi = -std::expm1(-step_volume / nozzle.mixing_volume);  // 1 - exp(-dv / V_mix)
+  const double n = std::round(nozzle.dead_volume / step_volume);
+  if (n > kMaxNozzleDelay)
+    throw Error(fmt::format(
+        "nozzle: a dead volume of {} mm^3 is {} steps of {} mm^3, more than {}; use larger steps",
+        nozzle.dead_volume, n, step_volume, kMaxNozzleDelay));
+  p.delay = static_cast<int>(n);
+  p.default_mixture = nozzle.default_mixture;
+  return p;
+}
+
+double StepVolume(const VolumeNozzle& nozzle, double wanted) {
+  if (!(wanted > 0) || !std::isfinite(wanted))
+    throw Error(fmt::format("nozzle: step volume {} mm^3 must be > 0", wanted));
+  if (nozzle.dead_volume == 0) return wanted;
+  const double n = std::max(1.0, std::round(nozzle.dead_volume / wanted));
+  return nozzle.dead_volume / n;
+}
+
+double PixelStepVolume(double pitch, double line_width, double layer_height) {
+  return pitch * line_width * layer_height;
+}
+
+NozzleParams PixelNozzle(const VolumeNozzle& nozzle, double pitch, double line_width,
+                         double layer_height) {
+  return StepNozzle(nozzle, PixelStepVolume(pitch, line_width, layer_height));
+}
+
+VolumeNozzle FromStepNozzle(const NozzleParams& params, double step_volume) {
+  VolumeNozzle n;
+  n.mixing_volume = params.xi >= 1 ? 0 : -step_volume / std::log1p(-params.xi);
+  n.dead_volume = params.delay * step_volume;
+  n.default_mixture = params.default_mixture;
+  return n;
+}
+
+}  // namespace fusedep

@@ -1,0 +1,286 @@
+// The paint pipeline (paint.h).
+#include "paint/paint.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "color/color_space.h"
+#include "color/delta_e.h"
+#include "fusedep/version.h"
+#include "paint/preview.h"
+#include "print/nozzle.h"
+#include "util/error.h"
+
+namespace fusedep {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+// The targets gamut-mapped in one image of at most 4096 px a row (GamutMap::Map is parallel).
+GamutMapped MapTargets(const PaintSteps& steps, const GamutMap& gamut, int threads) {
+  const auto t_count = static_cast<std::size_t>(steps.count);
+  Image img;
+  img.width = static_cast<int>(std::min<std::size_t>(t_count, 4096));
+  img.height = static_cast<int>((t_count + img.width - 1) / img.width);
+  img.rgb.assign(img.Pixels() * 3, 255);
+  for (std::size_t i = 0; i < t_count * 3; ++i)
+    img.rgb[i] = static_cast<std::uint8_t>(
+        std::lround(std::clamp(color::LinearToSrgb(double(steps.linear_rgb[i])), 0.0, 1.0) * 255));
+  GamutMapped m = gamut.Map(img, threads);
+  m.lab.resize(t_count * 3);
+  m.srgb.resize(t_count * 3);
+  m.mixtures.w.resize(t_count * static_cast<std::size_t>(m.mixtures.materials));
+  return m;
+}
+
+double WeightedPercentile(std::vector<std::pair<float, float>> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  double total = 0;
+  for (const auto& p : v) total += p.second;
+  double acc = 0;
+  for (const auto& p : v) {
+    acc += p.second;
+    if (acc >= q * total) return p.first;
+  }
+  return v.back().first;
+}
+
+double PrintSeconds(const Toolpath& path) {
+  double s = 0;
+  for (const ToolpathMove& m : path.moves) {
+    double len = std::hypot(m.to[0] - m.from[0], m.to[1] - m.from[1], m.to[2] - m.from[2]);
+    if (len == 0) len = std::abs(m.e);
+    if (m.feed > 0) s += len / (m.feed / 60.0);
+  }
+  return s;
+}
+
+nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+
+nlohmann::json ScoreJson(const PaintScore& s) {
+  return {{"planner", s.planner},
+          {"de76_mean", Number(s.de76_mean)},
+          {"de76_p95", Number(s.de76_p95)},
+          {"de2000_mean", Number(s.de2000_mean)},
+          {"de2000_p95", Number(s.de2000_p95)},
+          {"plan_seconds", s.plan_seconds}};
+}
+
+std::string Header(const std::vector<std::string>& names, const VolumeNozzle& nozzle,
+                   const NozzleParams& step, const PaintSettings& s, std::int64_t steps) {
+  std::string h =
+      fmt::format("; painted by fusedep {} (fusedep paint), planner {}\n", kVersion, s.planner);
+  for (std::size_t i = 0; i < names.size(); ++i)
+    h += fmt::format("; mix channel {}: {}\n", i + 1, names[i]);
+  h += fmt::format(
+      "; nozzle: mixing volume {} mm^3, dead volume {} mm^3; {} steps of {:.5g} mm^3 (xi {:.5g}, "
+      "delay {} steps)\n",
+      nozzle.mixing_volume, nozzle.dead_volume, steps, s.step_volume, step.xi, step.delay);
+  h += fmt::format("; mixes merged under tolerance {}, {} decimals; mix commands via {}\n",
+                   s.merge_tolerance, s.dialect.decimals,
+                   s.dialect.flavor == GcodeFlavor::kRrf
+                       ? fmt::format("M567 P{}", s.dialect.rrf_tool)
+                       : std::string(MarlinMixingName(s.dialect.marlin_mixing)));
+  return h;
+}
+
+}  // namespace
+
+PaintJob MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
+                      const KubelkaMunk& km, const NozzleParams& nozzle) {
+  PaintJob j;
+  // Until the controllers take per-step weights, the job is a path of T steps (the controllers
+  // use it to count and order steps) and the weights are kept beside it.
+  j.path = std::make_unique<Path>(Path::Serpentine(static_cast<int>(steps.count), 1));
+  j.job.path = j.path.get();
+  j.job.target_lab = std::move(target_lab);
+  j.job.inverse = std::move(inverse);
+  j.job.km = &km;
+  j.job.nozzle = nozzle;
+  j.weight = steps.weight;
+  return j;
+}
+
+Mixtures PlanPaintJob(const PaintJob& job, Controller& controller,
+                      const ControllerProgressFn& progress) {
+  return controller.Plan(job.job, progress);
+}
+
+PaintScore ScorePlan(const PaintJob& job, const PaintSteps& steps, Mixtures commands,
+                     std::string planner, int layers) {
+  PaintScore s;
+  s.planner = std::move(planner);
+  const Mixtures m = NozzleForward(job.job.nozzle, commands);
+  const auto t_count = static_cast<std::size_t>(steps.count);
+  std::vector<double> lab(t_count * 3);
+  job.job.km->Lab(std::span<const double>(m.w), std::span<double>(lab));
+  s.deposit_srgb.resize(t_count * 3);
+  std::vector<std::pair<float, float>> e76, e2000;
+  std::vector<double> layer_sum(static_cast<std::size_t>(layers), 0.0), layer_w(layer_sum);
+  double w_total = 0, sum76 = 0, sum2000 = 0;
+  for (std::size_t t = 0; t < t_count; ++t) {
+    const color::Vec3<double> got{lab[t * 3], lab[t * 3 + 1], lab[t * 3 + 2]};
+    const auto srgb = color::LabToSrgb(got);
+    for (int i = 0; i < 3; ++i) s.deposit_srgb[t * 3 + i] = static_cast<float>(srgb[i]);
+    const double w = steps.weight[t];
+    if (!(w > 0)) continue;
+    const color::Vec3<double> want{job.job.target_lab[t * 3], job.job.target_lab[t * 3 + 1],
+                                   job.job.target_lab[t * 3 + 2]};
+    const double d76 = color::DeltaE76(got, want), d2000 = color::DeltaE2000(got, want);
+    e76.push_back({static_cast<float>(d76), static_cast<float>(w)});
+    e2000.push_back({static_cast<float>(d2000), static_cast<float>(w)});
+    w_total += w;
+    sum76 += w * d76;
+    sum2000 += w * d2000;
+    const int layer = steps.layer[t];
+    if (layer >= 0 && layer < layers) {
+      layer_sum[static_cast<std::size_t>(layer)] += w * d76;
+      layer_w[static_cast<std::size_t>(layer)] += w;
+    }
+  }
+  s.de76_mean = w_total > 0 ? sum76 / w_total : std::nan("");
+  s.de2000_mean = w_total > 0 ? sum2000 / w_total : std::nan("");
+  s.de76_p95 = WeightedPercentile(std::move(e76), 0.95);
+  s.de2000_p95 = WeightedPercentile(std::move(e2000), 0.95);
+  for (std::size_t l = 0; l < layer_sum.size(); ++l)
+    s.layer_de76.push_back(layer_w[l] > 0 ? layer_sum[l] / layer_w[l] : std::nan(""));
+  s.commands = std::move(commands);
+  return s;
+}
+
+PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
+                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                  const PaintSettings& settings_in, const PaintProgressFn& progress) {
+  const auto started = Clock::now();
+  auto report = [&](const std::string& stage, double f) {
+    if (progress) progress(stage, f);
+  };
+  PaintSettings settings = settings_in;
+  const KubelkaMunk& km = gamut.km();
+  if (static_cast<int>(material_names.size()) != km.materials())
+    throw Error("paint: material names do not match the materials");
+  settings.step_volume = StepVolume(
+      nozzle, settings.step_volume > 0 ? settings.step_volume : nozzle.mixing_volume / 10.0);
+  const NozzleParams step_nozzle = StepNozzle(nozzle, settings.step_volume);
+  Validate(step_nozzle, km.materials());
+  const double area =
+      0.25 * std::numbers::pi * settings.filament_diameter * settings.filament_diameter;
+  report("resample", 0);
+  PaintSteps steps = Resample(path, area, settings.step_volume, settings.visibility, source);
+  report("gamut", 0);
+  GamutMapped mapped = MapTargets(steps, gamut, settings.threads);
+  std::vector<float> target_srgb = mapped.srgb;
+  PaintJob job =
+      MakePaintJob(steps, std::move(mapped.lab), std::move(mapped.mixtures), km, step_nozzle);
+  const int layers = static_cast<int>(std::max<std::size_t>(path.layer_z.size(), 1));
+
+  std::vector<std::string> planners{settings.planner};
+  for (const std::string& b : settings.baselines)
+    if (std::find(planners.begin(), planners.end(), b) == planners.end()) planners.push_back(b);
+  std::vector<PaintScore> scores;
+  for (const std::string& name : planners) {
+    auto controller = MakeController(name, settings.controller);
+    const auto t0 = Clock::now();
+    Mixtures u = PlanPaintJob(job, *controller,
+                              [&](double f, const std::string&) { report(name + " planner", f); });
+    const double plan_seconds = Seconds(t0);
+    scores.push_back(ScorePlan(job, steps, std::move(u), name, layers));
+    scores.back().plan_seconds = plan_seconds;
+  }
+
+  report("write", 0);
+  PaintResult r;
+  PaintWriterOptions wo;
+  wo.dialect = settings.dialect;
+  wo.merge_tolerance = settings.merge_tolerance;
+  wo.material_names = material_names;
+  wo.header = Header(material_names, nozzle, step_nozzle, settings, steps.count);
+  PaintWriteStats stats;
+  r.gcode = WritePaintedGcode(path, steps.cumulative, settings.step_volume, scores[0].commands, wo,
+                              &stats);
+  report("preview", 0);
+  const auto view = source.View();
+  r.preview = RenderPreview(path, steps, {view, {-0.6, -0.8, 0.55}},
+                            {&target_srgb, &scores[0].deposit_srgb}, settings.preview_px);
+  r.plot_svg = LayerPlotSvg(scores);
+
+  nlohmann::json& j = r.metrics;
+  j = ScoreJson(scores[0]);
+  j["visible_steps"] =
+      std::count_if(steps.weight.begin(), steps.weight.end(), [](float w) { return w > 0; });
+  j["steps"] = steps.count;
+  j["step_volume_mm3"] = settings.step_volume;
+  j["nozzle"] = {{"name", nozzle.name},
+                 {"mixing_volume_mm3", nozzle.mixing_volume},
+                 {"dead_volume_mm3", nozzle.dead_volume},
+                 {"xi", step_nozzle.xi},
+                 {"delay_steps", step_nozzle.delay}};
+  j["moves"] = path.moves.size();
+  j["moves_split"] = stats.moves_split;
+  j["moves_added"] = stats.moves_added;
+  j["mix_changes"] = stats.mix_changes;
+  nlohmann::json filament = nlohmann::json::object();
+  for (std::size_t i = 0; i < material_names.size(); ++i)
+    filament[material_names[i]] = stats.filament_mm[i];
+  j["filament_mm"] = filament;
+  j["print_seconds"] = PrintSeconds(path);
+  j["layers"] = layers;
+  nlohmann::json base = nlohmann::json::array();
+  for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
+  j["baselines"] = base;
+  j["seconds"] = Seconds(started);
+  return r;
+}
+
+std::string LayerPlotSvg(const std::vector<PaintScore>& scores) {
+  constexpr int kW = 640, kH = 360, kL = 56, kR = 16, kT = 28, kB = 40;
+  std::size_t layers = 0;
+  double top = 1;
+  for (const PaintScore& s : scores) {
+    layers = std::max(layers, s.layer_de76.size());
+    for (double v : s.layer_de76)
+      if (std::isfinite(v)) top = std::max(top, v);
+  }
+  top *= 1.1;
+  const char* palette[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"};
+  auto x = [&](std::size_t l) {
+    return kL + (kW - kL - kR) * (layers > 1 ? double(l) / double(layers - 1) : 0.5);
+  };
+  auto y = [&](double v) { return kT + (kH - kT - kB) * (1 - v / top); };
+  std::string svg = fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" "
+      "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" "
+      "fill=\"white\"/>\n<text x=\"{}\" y=\"18\">mean CIEDE76 of the visible steps per "
+      "layer</text>\n"
+      "<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n"
+      "<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n"
+      "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">layer (0 to {})</text>\n"
+      "<text x=\"4\" y=\"{}\">{:.1f}</text><text x=\"4\" y=\"{}\">0</text>\n",
+      kW, kH, kL, kL, kT, kL, kH - kB, kL, kH - kB, kW - kR, kH - kB, (kL + kW - kR) / 2, kH - 10,
+      layers ? layers - 1 : 0, kT + 4, top, kH - kB);
+  for (std::size_t k = 0; k < scores.size(); ++k) {
+    std::string points;
+    for (std::size_t l = 0; l < scores[k].layer_de76.size(); ++l) {
+      const double v = scores[k].layer_de76[l];
+      if (!std::isfinite(v)) continue;
+      points += fmt::format("{:.1f},{:.1f} ", x(l), y(v));
+    }
+    const char* c = palette[k % std::size(palette)];
+    svg += fmt::format(
+        "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>\n", c, points);
+    svg += fmt::format("<text x=\"{}\" y=\"{}\" fill=\"{}\">{} (mean {:.2f})</text>\n", kW - 200,
+                       kT + 16 * (k + 1), c, scores[k].planner, scores[k].de76_mean);
+  }
+  svg += "</svg>\n";
+  return svg;
+}
+
+}  // namespace fusedep

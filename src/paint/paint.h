@@ -1,0 +1,78 @@
+// Painting a sliced object: read toolpath -> equal-volume steps -> targets from a colour source ->
+// gamut inverse -> a planner (with the steps' visibility weights) -> simulated deposit -> scores,
+// preview, plot -> the painted G-code. The command line only loads inputs and writes outputs.
+#pragma once
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "color/gamut.h"
+#include "control/controller.h"
+#include "image/image.h"
+#include "paint/color_source.h"
+#include "paint/nozzle_units.h"
+#include "paint/paint_writer.h"
+#include "paint/resample.h"
+#include "paint/toolpath.h"
+#include "paint/visibility.h"
+
+namespace fusedep {
+
+struct PaintSettings {
+  std::string planner = "delay";       // the controller whose plan is written
+  std::vector<std::string> baselines;  // planned and scored besides it (metrics and plot only)
+  ControllerOptions controller;
+  Visibility visibility = DefaultVisibility();
+  double step_volume = 0;  // mm^3 wanted; 0: the nozzle's mixing volume / 10 (StepVolume rounds)
+  double merge_tolerance = 0.01;
+  MixDialect dialect;
+  double filament_diameter = 1.75;  // mm
+  int preview_px = 360;             // side of one preview panel
+  int threads = 0;
+};
+
+// The planner's job for resampled steps: targets (T x 3 CIELAB), inverses (T x N) and the steps'
+// weights, on a path of T steps. Holds the path the job points to.
+struct PaintJob {
+  std::unique_ptr<Path> path;
+  Job job;
+  std::vector<float> weight;  // T: what the planner is to weight each step's error by
+};
+PaintJob MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
+                      const KubelkaMunk& km, const NozzleParams& nozzle);
+// Plans a job with a controller: the one place the paint pipeline calls a planner.
+Mixtures PlanPaintJob(const PaintJob& job, Controller& controller,
+                      const ControllerProgressFn& progress = {});
+
+// One planner's plan scored on the visible steps (weight > 0; means weighted by the weights).
+struct PaintScore {
+  std::string planner;
+  double de76_mean = 0, de76_p95 = 0, de2000_mean = 0, de2000_p95 = 0;
+  std::vector<double> layer_de76;  // per layer: weighted mean over its visible steps (NaN: none)
+  double plan_seconds = 0;
+  std::vector<float> deposit_srgb;  // T x 3
+  Mixtures commands;
+};
+// Simulates the commands through the nozzle and scores the deposit against the targets.
+PaintScore ScorePlan(const PaintJob& job, const PaintSteps& steps, Mixtures commands,
+                     std::string planner, int layers);
+
+struct PaintResult {
+  std::string gcode;
+  Image preview;
+  nlohmann::json metrics;
+  std::string plot_svg;
+};
+
+using PaintProgressFn = std::function<void(const std::string& stage, double fraction)>;
+
+// The whole pipeline. Throws Error for bad settings or input.
+PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
+                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                  const PaintSettings& settings, const PaintProgressFn& progress = {});
+
+// The per-layer DeltaE plot: one line per score, layer on x, mean visible CIEDE76 on y.
+std::string LayerPlotSvg(const std::vector<PaintScore>& scores);
+
+}  // namespace fusedep

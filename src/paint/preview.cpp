@@ -1,0 +1,114 @@
+// Orthographic z-buffered bead render (preview.h).
+#include "paint/preview.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace fusedep {
+
+namespace {
+
+using Vec = std::array<double, 3>;
+
+Vec Cross(const Vec& a, const Vec& b) {
+  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+double Dot(const Vec& a, const Vec& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+Vec Unit(Vec v) {
+  const double n = std::sqrt(Dot(v, v));
+  for (double& x : v) x /= n;
+  return v;
+}
+
+struct Camera {
+  Vec right, up, forward, centre;
+  double scale = 1;  // px per mm
+  int size = 0;
+  Camera(Vec towards_viewer, const Box& box, int px) : size(px) {
+    forward = Unit({-towards_viewer[0], -towards_viewer[1], -towards_viewer[2]});
+    const Vec z{0, 0, 1};
+    const Vec world_up = std::abs(Dot(forward, z)) > 0.99 ? Vec{0, 1, 0} : z;
+    right = Unit(Cross(forward, world_up));
+    up = Cross(right, forward);
+    for (int i = 0; i < 3; ++i) centre[i] = 0.5 * (box.lo[i] + box.hi[i]);
+    double extent = 1e-6;
+    for (int c = 0; c < 8; ++c) {
+      const Vec p{c & 1 ? box.hi[0] : box.lo[0], c & 2 ? box.hi[1] : box.lo[1],
+                  c & 4 ? box.hi[2] : box.lo[2]};
+      const Vec d{p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]};
+      extent = std::max({extent, std::abs(Dot(d, right)), std::abs(Dot(d, up))});
+    }
+    scale = 0.45 * px / extent;
+  }
+  // Pixel x, y and depth (smaller is nearer).
+  Vec Project(const Vec& p) const {
+    const Vec d{p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]};
+    return {size * 0.5 + Dot(d, right) * scale, size * 0.5 - Dot(d, up) * scale, Dot(d, forward)};
+  }
+};
+
+}  // namespace
+
+Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
+                    const std::vector<std::array<double, 3>>& views,
+                    const std::vector<const std::vector<float>*>& colors, int panel) {
+  Image img;
+  img.width = panel * static_cast<int>(colors.size());
+  img.height = panel * static_cast<int>(views.size());
+  img.rgb.assign(img.Pixels() * 3, 255);
+  std::vector<float> depth(static_cast<std::size_t>(panel) * panel);
+  std::vector<std::int64_t> step_at(depth.size());
+  for (std::size_t v = 0; v < views.size(); ++v) {
+    const Camera cam(views[v], steps.box, panel);
+    std::fill(depth.begin(), depth.end(), std::numeric_limits<float>::infinity());
+    std::fill(step_at.begin(), step_at.end(), -1);
+    const double step_mm = 0.5 / cam.scale;
+    for (std::size_t k = 0; k < path.moves.size(); ++k) {
+      const ToolpathMove& m = path.moves[k];
+      const double a = steps.cumulative[k], b = steps.cumulative[k + 1];
+      if (!(b > a) || m.feature == Feature::kSkirt || m.feature == Feature::kWipeTower ||
+          m.feature == Feature::kCustom)
+        continue;
+      const double len = std::hypot(m.to[0] - m.from[0], m.to[1] - m.from[1], m.to[2] - m.from[2]);
+      const int samples = std::max(1, static_cast<int>(std::ceil(len / step_mm)));
+      const double width = m.width > 0 ? m.width : 0.45;
+      const int half = std::max(0, static_cast<int>(std::lround(0.5 * width * cam.scale)));
+      for (int s = 0; s < samples; ++s) {
+        const double f = (s + 0.5) / samples;
+        const double vol = a + f * (b - a);
+        const auto t = std::min<std::int64_t>(static_cast<std::int64_t>(vol / steps.step_volume),
+                                              steps.count - 1);
+        const Vec p{m.from[0] + f * (m.to[0] - m.from[0]), m.from[1] + f * (m.to[1] - m.from[1]),
+                    m.from[2] + f * (m.to[2] - m.from[2])};
+        const Vec q = cam.Project(p);
+        const int cx = static_cast<int>(q[0]), cy = static_cast<int>(q[1]);
+        for (int y = cy - half; y <= cy + half; ++y)
+          for (int x = cx - half; x <= cx + half; ++x) {
+            if (x < 0 || y < 0 || x >= panel || y >= panel) continue;
+            const std::size_t i = static_cast<std::size_t>(y) * panel + x;
+            if (q[2] < depth[i]) {
+              depth[i] = static_cast<float>(q[2]);
+              step_at[i] = t;
+            }
+          }
+      }
+    }
+    for (std::size_t c = 0; c < colors.size(); ++c)
+      for (int y = 0; y < panel; ++y)
+        for (int x = 0; x < panel; ++x) {
+          const std::int64_t t = step_at[static_cast<std::size_t>(y) * panel + x];
+          if (t < 0) continue;
+          const std::size_t o =
+              ((v * panel + y) * static_cast<std::size_t>(img.width) + c * panel + x) * 3;
+          for (int ch = 0; ch < 3; ++ch) {
+            const float s = (*colors[c])[static_cast<std::size_t>(t) * 3 + ch];
+            img.rgb[o + ch] =
+                static_cast<std::uint8_t>(std::lround(std::clamp(s, 0.0f, 1.0f) * 255));
+          }
+        }
+  }
+  return img;
+}
+
+}  // namespace fusedep

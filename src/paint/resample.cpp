@@ -1,0 +1,114 @@
+// Equal-volume resampling of a toolpath (resample.h).
+#include "paint/resample.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "util/error.h"
+
+namespace fusedep {
+
+std::vector<double> CumulativeVolume(const Toolpath& path, double filament_area) {
+  std::vector<double> c(path.moves.size() + 1, 0.0);
+  for (std::size_t k = 0; k < path.moves.size(); ++k)
+    c[k + 1] = c[k] + std::max(path.moves[k].deposit, 0.0) * filament_area;
+  return c;
+}
+
+void ForEachPiece(const Toolpath& path, const std::vector<double>& cumulative, double step_volume,
+                  const std::function<void(std::int64_t, std::size_t, double, double)>& fn) {
+  for (std::size_t k = 0; k < path.moves.size(); ++k) {
+    const double a = cumulative[k], b = cumulative[k + 1];
+    if (!(b > a)) continue;
+    auto step = static_cast<std::int64_t>(std::floor(a / step_volume));
+    double v = a;
+    while (v < b) {
+      const double end = std::min(b, static_cast<double>(step + 1) * step_volume);
+      if (end > v) fn(step, k, v, end);
+      v = end;
+      ++step;
+    }
+  }
+}
+
+std::array<double, 3> PointAt(const ToolpathMove& m, double v0, double v1, double v) {
+  // The unretraction part of E (e - deposit) comes first along the move, then the deposit.
+  const double repaid = m.e > 0 ? (m.e - m.deposit) / m.e : 0.0;
+  const double f = v1 > v0 ? repaid + (1 - repaid) * (v - v0) / (v1 - v0) : 1.0;
+  return {m.from[0] + f * (m.to[0] - m.from[0]), m.from[1] + f * (m.to[1] - m.from[1]),
+          m.from[2] + f * (m.to[2] - m.from[2])};
+}
+
+Box ObjectBox(const Toolpath& path) {
+  for (int pass = 0; pass < 2; ++pass) {
+    Box b;
+    b.lo = {1e300, 1e300, 1e300};
+    b.hi = {-1e300, -1e300, -1e300};
+    bool any = false;
+    for (const ToolpathMove& m : path.moves) {
+      if (!m.Extrudes()) continue;
+      if (pass == 0 && (m.feature == Feature::kSkirt || m.feature == Feature::kWipeTower ||
+                        m.feature == Feature::kCustom))
+        continue;
+      any = true;
+      for (int i = 0; i < 3; ++i) {
+        b.lo[i] = std::min({b.lo[i], m.from[i], m.to[i]});
+        b.hi[i] = std::max({b.hi[i], m.from[i], m.to[i]});
+      }
+    }
+    if (any) return b;
+  }
+  throw Error("G-code: no move deposits material (nothing to paint)");
+}
+
+PaintSteps Resample(const Toolpath& path, double filament_area, double step_volume,
+                    const Visibility& visibility, const ColorSource& source) {
+  PaintSteps s;
+  s.step_volume = step_volume;
+  s.box = ObjectBox(path);
+  s.cumulative = CumulativeVolume(path, filament_area);
+  const double total = s.cumulative.back();
+  const double count = std::ceil(total / step_volume);
+  if (count > static_cast<double>(kMaxPaintSteps))
+    throw Error(fmt::format(
+        "paint: {:.0f} mm^3 in steps of {:.4g} mm^3 is more than {} steps; use larger steps", total,
+        step_volume, kMaxPaintSteps));
+  s.count = std::max<std::int64_t>(1, static_cast<std::int64_t>(count));
+  const auto t_count = static_cast<std::size_t>(s.count);
+  s.weight.assign(t_count, 0.0f);
+  s.linear_rgb.assign(t_count * 3, 0.0f);
+  s.point.assign(t_count * 3, 0.0f);
+  s.layer.assign(t_count, -1);
+  std::vector<double> volume(t_count, 0.0), color_weight(t_count, 0.0), best(t_count, -1.0);
+  std::vector<double> rgb(t_count * 3, 0.0);
+  ForEachPiece(path, s.cumulative, step_volume,
+               [&](std::int64_t step, std::size_t k, double v0, double v1) {
+                 const auto t = static_cast<std::size_t>(std::min(step, s.count - 1));
+                 const ToolpathMove& m = path.moves[k];
+                 const double w = visibility[m.feature];
+                 const double dv = v1 - v0;
+                 const auto mid = PointAt(m, s.cumulative[k], s.cumulative[k + 1], 0.5 * (v0 + v1));
+                 const auto c = source.At(mid);
+                 const double cw = dv * (w + 1e-3);
+                 for (int i = 0; i < 3; ++i) rgb[t * 3 + i] += cw * c[i];
+                 color_weight[t] += cw;
+                 volume[t] += dv;
+                 s.weight[t] += static_cast<float>(w * dv);
+                 if (cw > best[t]) {
+                   best[t] = cw;
+                   for (int i = 0; i < 3; ++i) s.point[t * 3 + i] = static_cast<float>(mid[i]);
+                   s.layer[t] = m.layer;
+                 }
+               });
+  for (std::size_t t = 0; t < t_count; ++t) {
+    if (volume[t] > 0) s.weight[t] = static_cast<float>(s.weight[t] / volume[t]);
+    for (int i = 0; i < 3; ++i)
+      s.linear_rgb[t * 3 + i] =
+          color_weight[t] > 0 ? static_cast<float>(rgb[t * 3 + i] / color_weight[t]) : 0.0f;
+  }
+  return s;
+}
+
+}  // namespace fusedep

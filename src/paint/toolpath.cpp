@@ -1,0 +1,331 @@
+// The slicer G-code interpreter: words, modes, markers, retractions (toolpath.h).
+#include "paint/toolpath.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+
+#include "util/error.h"
+#include "util/files.h"
+
+namespace fusedep {
+
+namespace {
+
+struct FeatureAlias {
+  const char* name;
+  Feature feature;
+};
+
+// Each slicer's marker names (PrusaSlicer 2.5 ExtrusionEntity roles, OrcaSlicer's, Cura's).
+constexpr FeatureAlias kAliases[] = {
+    {"External perimeter", Feature::kExternalPerimeter},
+    {"Outer wall", Feature::kExternalPerimeter},
+    {"WALL-OUTER", Feature::kExternalPerimeter},
+    {"Overhang perimeter", Feature::kOverhangPerimeter},
+    {"Overhang wall", Feature::kOverhangPerimeter},
+    {"Perimeter", Feature::kPerimeter},
+    {"Inner wall", Feature::kPerimeter},
+    {"WALL-INNER", Feature::kPerimeter},
+    {"Top solid infill", Feature::kTopSolid},
+    {"Top surface", Feature::kTopSolid},
+    {"SKIN", Feature::kTopSolid},
+    {"Bottom surface", Feature::kBottomSolid},
+    {"Solid infill", Feature::kSolidInfill},
+    {"Internal solid infill", Feature::kSolidInfill},
+    {"Internal infill", Feature::kInfill},
+    {"Sparse infill", Feature::kInfill},
+    {"FILL", Feature::kInfill},
+    {"Bridge infill", Feature::kBridge},
+    {"Bridge", Feature::kBridge},
+    {"Internal Bridge", Feature::kBridge},
+    {"Gap fill", Feature::kGapFill},
+    {"Gap infill", Feature::kGapFill},
+    {"Skirt/Brim", Feature::kSkirt},
+    {"Skirt", Feature::kSkirt},
+    {"Brim", Feature::kSkirt},
+    {"SKIRT", Feature::kSkirt},
+    {"Support material", Feature::kSupport},
+    {"Support", Feature::kSupport},
+    {"SUPPORT", Feature::kSupport},
+    {"Support material interface", Feature::kSupportInterface},
+    {"Support interface", Feature::kSupportInterface},
+    {"SUPPORT-INTERFACE", Feature::kSupportInterface},
+    {"Wipe tower", Feature::kWipeTower},
+    {"Prime tower", Feature::kWipeTower},
+    {"PRIME-TOWER", Feature::kWipeTower},
+    {"Custom", Feature::kCustom},
+};
+
+constexpr const char* kFeatureNames[] = {"unknown",
+                                         "external_perimeter",
+                                         "overhang_perimeter",
+                                         "perimeter",
+                                         "top_solid",
+                                         "bottom_solid",
+                                         "solid_infill",
+                                         "infill",
+                                         "bridge",
+                                         "gap_fill",
+                                         "skirt",
+                                         "support",
+                                         "support_interface",
+                                         "wipe_tower",
+                                         "custom"};
+static_assert(std::size(kFeatureNames) == static_cast<std::size_t>(Feature::kCount));
+
+bool EqualNoCase(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (std::tolower(static_cast<unsigned char>(a[i])) !=
+        std::tolower(static_cast<unsigned char>(b[i])))
+      return false;
+  return true;
+}
+
+std::string_view Trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
+  return s;
+}
+
+// The rest of `s` after `prefix`, if s starts with it.
+bool After(std::string_view s, std::string_view prefix, std::string_view* rest) {
+  if (s.substr(0, prefix.size()) != prefix) return false;
+  *rest = Trim(s.substr(prefix.size()));
+  return true;
+}
+
+// A word's number: [+-]digits[.digits]; `decimals` gets the digits after the point.
+bool ParseNumber(std::string_view s, double* value, int* decimals) {
+  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  if (s.empty()) return false;
+  const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), *value);
+  if (ec != std::errc() || ptr != s.data() + s.size() || !std::isfinite(*value)) return false;
+  const auto dot = s.find('.');
+  *decimals = dot == std::string_view::npos ? 0 : static_cast<int>(s.size() - dot - 1);
+  return true;
+}
+
+}  // namespace
+
+const char* FeatureName(Feature f) { return kFeatureNames[static_cast<int>(f)]; }
+
+Feature FeatureOf(std::string_view slicer_name) {
+  slicer_name = Trim(slicer_name);
+  for (const FeatureAlias& a : kAliases)
+    if (EqualNoCase(slicer_name, a.name)) return a.feature;
+  return Feature::kUnknown;
+}
+
+GcodeInterpreter::GcodeInterpreter(MoveFn on_move) : on_move_(std::move(on_move)) {}
+
+void GcodeInterpreter::Comment(std::string_view c) {
+  std::string_view rest;
+  auto number = [&](std::string_view what) {
+    double v = 0;
+    int d = 0;
+    if (!ParseNumber(rest, &v, &d) || v < 0)
+      throw Error(
+          fmt::format("G-code line {}: {} marker with a bad value '{}'", line_, what, rest));
+    return v;
+  };
+  if (c == ";LAYER_CHANGE" || c == "; CHANGE_LAYER" || c.starts_with(";LAYER:")) {
+    ++layer_;
+    layer_z_.push_back(std::nan(""));
+  } else if (After(c, ";TYPE:", &rest) || After(c, "; FEATURE:", &rest)) {
+    feature_ = FeatureOf(rest);
+  } else if (After(c, ";WIDTH:", &rest) || After(c, "; LINE_WIDTH:", &rest)) {
+    width_ = static_cast<float>(number("width"));
+  } else if (After(c, ";HEIGHT:", &rest) || After(c, "; LAYER_HEIGHT:", &rest)) {
+    height_ = static_cast<float>(number("height"));
+  } else if (After(c, ";Z:", &rest)) {
+    const double z = number("Z");
+    if (layer_ >= 0) layer_z_.back() = z;
+  }
+}
+
+void GcodeInterpreter::Move(std::string_view words, bool rapid) {
+  (void)rapid;
+  ToolpathMove m;
+  m.line = line_ - 1;
+  m.from = {pos_[0], pos_[1], pos_[2]};
+  std::array<double, 4> next = pos_;
+  std::size_t i = 0;
+  while (i < words.size()) {
+    const char letter = static_cast<char>(std::toupper(static_cast<unsigned char>(words[i])));
+    if (letter == ' ' || letter == '\t') {
+      ++i;
+      continue;
+    }
+    std::size_t j = i + 1;
+    while (j < words.size() && (std::isdigit(static_cast<unsigned char>(words[j])) ||
+                                words[j] == '.' || words[j] == '-' || words[j] == '+'))
+      ++j;
+    double v = 0;
+    int decimals = 0;
+    const std::string_view num = words.substr(i + 1, j - i - 1);
+    const char* axes = "XYZE";
+    const char* axis = std::strchr(axes, letter);
+    if (axis || letter == 'F') {
+      if (!ParseNumber(num, &v, &decimals))
+        throw Error(
+            fmt::format("G-code line {}: {} word '{}' is not a finite number", line_, letter, num));
+      if (letter == 'F') {
+        if (v <= 0) throw Error(fmt::format("G-code line {}: feed rate F{} <= 0", line_, v));
+        feed_ = v;
+      } else if (letter == 'E') {
+        if (!e_mode_set_)
+          throw Error(fmt::format(
+              "G-code line {}: E before any M82/M83 (unknown extrusion mode); the slicer's "
+              "start code must set absolute (M82) or relative (M83) extrusion",
+              line_));
+        m.e = relative_e_ ? v : v - pos_[3];
+        next[3] = relative_e_ ? pos_[3] + v : v;
+        m.e_decimals = static_cast<std::int8_t>(std::min(decimals, 12));
+      } else {
+        const int k = static_cast<int>(axis - axes);
+        next[k] = relative_xyz_ ? pos_[k] + v : v;
+      }
+    }
+    i = j;
+  }
+  pos_ = next;
+  m.to = {pos_[0], pos_[1], pos_[2]};
+  m.feed = feed_;
+  m.relative_e = relative_e_;
+  m.layer = layer_;
+  m.width = width_;
+  m.height = height_;
+  m.feature = feature_;
+  if (m.feature == Feature::kSolidInfill && layer_ == 0) m.feature = Feature::kBottomSolid;
+  if (m.e < 0) {
+    retracted_ -= m.e;
+  } else if (m.e > 0) {
+    const double repaid = std::min(retracted_, m.e);
+    retracted_ -= repaid;
+    m.deposit = m.e - repaid;
+  }
+  if (m.deposit > 0) {
+    if (relative_xyz_)
+      throw Error(fmt::format(
+          "G-code line {}: an extruding move in relative positioning (G91); fusedep paint needs "
+          "absolute X Y Z (G90) while extruding",
+          line_));
+    (relative_e_ ? extruded_relative_ : extruded_absolute_) = true;
+    if (extruded_relative_ && extruded_absolute_)
+      throw Error(fmt::format(
+          "G-code line {}: mixed extrusion mode (extruding moves under both M82 and M83); "
+          "slice with one mode throughout",
+          line_));
+    if (layer_ >= 0 && std::isnan(layer_z_.back())) layer_z_.back() = m.to[2];
+  }
+  on_move_(m);
+}
+
+void GcodeInterpreter::Feed(std::string_view line) {
+  ++line_;
+  if (line_ > kMaxGcodeLines)
+    throw Error(fmt::format("G-code: more than {} lines", kMaxGcodeLines));
+  if (line.size() > kMaxGcodeLine)
+    throw Error(fmt::format("G-code line {}: longer than {} bytes", line_, kMaxGcodeLine));
+  line = Trim(line);
+  if (line.empty()) return;
+  if (line.front() == ';') {
+    Comment(line);
+    return;
+  }
+  line = Trim(line.substr(0, line.find_first_of(";*")));
+  if (line.size() >= 2 && (line[0] == 'N' || line[0] == 'n')) {  // a line number: skip it
+    const auto sp = line.find_first_of(" \t");
+    line = sp == std::string_view::npos ? std::string_view{} : Trim(line.substr(sp));
+  }
+  std::size_t end = 1;
+  while (end < line.size() && std::isdigit(static_cast<unsigned char>(line[end]))) ++end;
+  const char letter =
+      static_cast<char>(std::toupper(static_cast<unsigned char>(line.empty() ? ' ' : line[0])));
+  if (letter != 'G' && letter != 'M') return;
+  if (end < line.size() && line[end] == '.') return;  // G29.1 and the like: not ours
+  int code = 0;
+  std::from_chars(line.data() + 1, line.data() + end, code);
+  const std::string_view words = line.substr(end);
+  if (letter == 'G') {
+    if (code == 0 || code == 1) {
+      Move(words, code == 0);
+    } else if (code == 2 || code == 3) {
+      throw Error(fmt::format(
+          "G-code line {}: G{} arc; fusedep paint needs straight moves: turn arc fitting off in "
+          "the slicer (PrusaSlicer: arc_fitting = disabled; OrcaSlicer: enable_arc_fitting = 0; "
+          "Cura: remove the Arc Welder plugin's post-processing) and slice again",
+          line_, code));
+    } else if (code == 20) {
+      throw Error(fmt::format("G-code line {}: G20 (inches); slice in millimetres", line_));
+    } else if (code == 90) {
+      relative_xyz_ = false;
+    } else if (code == 91) {
+      relative_xyz_ = true;
+    } else if (code == 92) {
+      const char* axes = "XYZE";
+      for (std::size_t i = 0; i < words.size(); ++i) {
+        const char* axis = std::strchr(axes, std::toupper(static_cast<unsigned char>(words[i])));
+        if (!axis || words[i] == ' ') continue;
+        std::size_t j = i + 1;
+        while (j < words.size() && words[j] != ' ' && words[j] != '\t') ++j;
+        double v = 0;
+        int d = 0;
+        if (!ParseNumber(words.substr(i + 1, j - i - 1), &v, &d))
+          throw Error(fmt::format("G-code line {}: G92 word '{}' is not a finite number", line_,
+                                  words.substr(i, j - i)));
+        pos_[static_cast<std::size_t>(axis - axes)] = v;
+        i = j;
+      }
+    }
+  } else if (code == 82 || code == 83) {
+    relative_e_ = code == 83;
+    e_mode_set_ = true;
+  }
+}
+
+std::string_view Toolpath::Line(std::int64_t i) const {
+  const auto a = line_start[static_cast<std::size_t>(i)];
+  auto b = line_start[static_cast<std::size_t>(i) + 1] - 1;  // the '\n' (or the end)
+  if (b > a && text[b - 1] == '\r') --b;
+  return std::string_view(text).substr(a, b - a);
+}
+
+Toolpath ReadToolpath(std::string text) {
+  Toolpath tp;
+  tp.text = std::move(text);
+  GcodeInterpreter in([&tp](const ToolpathMove& m) { tp.moves.push_back(m); });
+  std::size_t start = 0;
+  const std::string_view all(tp.text);
+  while (start <= all.size()) {
+    if (start == all.size() && (all.empty() || all.back() == '\n')) break;
+    std::size_t nl = all.find('\n', start);
+    if (nl == std::string_view::npos) nl = all.size();
+    tp.line_start.push_back(start);
+    std::string_view line = all.substr(start, nl - start);
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    in.Feed(line);
+    start = nl + 1;
+  }
+  tp.line_start.push_back(all.size() + 1);
+  tp.layer_z = in.layer_z();
+  tp.relative_e = in.relative_e();
+  return tp;
+}
+
+Toolpath LoadToolpath(const std::string& path) {
+  std::string text = ReadFile(path, kMaxGcodeBytes);
+  try {
+    return ReadToolpath(std::move(text));
+  } catch (const Error& e) {
+    throw Error(fmt::format("{}: {}", path, e.what()));
+  }
+}
+
+}  // namespace fusedep

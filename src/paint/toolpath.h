@@ -1,0 +1,125 @@
+// Reading a slicer's G-code: a streaming interpreter of the moves, the extrusion mode and the
+// layer and feature markers of PrusaSlicer, OrcaSlicer and Cura, keeping every line's text so
+// that the painted G-code can pass everything it does not change through unchanged.
+//
+// What is understood (anything else, including every M-code but M82/M83, is passed through):
+//   G0, G1   X Y Z E F words; G90/G91 absolute or relative X Y Z; M82/M83 absolute or relative E;
+//   G92      sets the current position of any axis it names (usually E0);
+//   G2, G3   refused with an error naming the slicer setting that turns arcs off;
+//   G20      refused (fusedep needs millimetres; G21 is accepted).
+// Markers (comments, at the start of the line):
+//   layers:   PrusaSlicer ";LAYER_CHANGE", OrcaSlicer "; CHANGE_LAYER", Cura ";LAYER:<n>"
+//   features: PrusaSlicer and Cura ";TYPE:<name>", OrcaSlicer "; FEATURE: <name>"
+//   bead:     PrusaSlicer ";WIDTH:" and ";HEIGHT:", OrcaSlicer "; LINE_WIDTH:" and ";
+//   LAYER_HEIGHT:"
+//   ";Z:<z>" (PrusaSlicer) is read as the layer's height.
+// Extrusion. E is mm of filament. Every move gets its E delta (the change of the E axis). The
+// extrusion mode must be set (M82 or M83) before the first move with E, and extruding moves under
+// both modes in one file are refused ("mixed extrusion mode"). Retractions: a move with E < 0
+// pulls `-E` mm back; the following E > 0 first pays that back (an unretraction), and only what
+// it extrudes beyond it is new material through the chamber (DepositMm). A travel is a move with
+// no deposited material.
+// Bad input (non-finite or unparsable numbers, a line longer than kMaxGcodeLine bytes, more than
+// kMaxGcodeLines lines) is an Error naming the line number.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace fusedep {
+
+inline constexpr std::size_t kMaxGcodeLine = 4096;           // bytes
+inline constexpr std::int64_t kMaxGcodeLines = 200'000'000;  // lines
+inline constexpr std::uint64_t kMaxGcodeBytes = 4ull << 30;  // a file, bytes
+
+// The feature kinds fusedep distinguishes (each slicer's names map onto these; FeatureOf).
+enum class Feature : std::uint8_t {
+  kUnknown,            // no marker yet, or a name none of the slicers uses
+  kExternalPerimeter,  // Prusa "External perimeter", Orca "Outer wall", Cura "WALL-OUTER"
+  kOverhangPerimeter,  // Prusa "Overhang perimeter", Orca "Overhang wall"
+  kPerimeter,          // Prusa "Perimeter", Orca "Inner wall", Cura "WALL-INNER"
+  kTopSolid,           // Prusa "Top solid infill", Orca "Top surface", Cura "SKIN" (see below)
+  kBottomSolid,        // Orca "Bottom surface"; Prusa "Solid infill" on the first layer
+  kSolidInfill,        // Prusa "Solid infill", Orca "Internal solid infill"
+  kInfill,             // Prusa "Internal infill", Orca "Sparse infill", Cura "FILL"
+  kBridge,             // Prusa "Bridge infill", Orca "Bridge" / "Internal Bridge"
+  kGapFill,            // Prusa "Gap fill", Orca "Gap infill"
+  kSkirt,              // Prusa "Skirt/Brim", Orca "Skirt" / "Brim", Cura "SKIRT"
+  kSupport,            // Prusa "Support material", Orca "Support", Cura "SUPPORT"
+  kSupportInterface,   // Prusa "Support material interface", Orca "Support interface", Cura
+                       // "SUPPORT-INTERFACE"
+  kWipeTower,          // Prusa "Wipe tower", Orca "Prime tower", Cura "PRIME-TOWER"
+  kCustom,             // Prusa "Custom", Orca "Custom": the start and end code
+  kCount
+};
+// Cura's "SKIN" is its top and bottom skin together; it is read as kTopSolid (seen).
+
+// The canonical name of a feature ("external_perimeter", "infill", ...; the visibility keys).
+const char* FeatureName(Feature f);
+// The feature of a slicer's marker name (case-insensitive); kUnknown when none matches.
+Feature FeatureOf(std::string_view slicer_name);
+
+// One G0/G1 move as the printer runs it.
+struct ToolpathMove {
+  std::int64_t line = 0;               // 0-based line index in the file
+  std::array<double, 3> from{}, to{};  // mm, machine coordinates
+  double e = 0;                        // E delta, mm of filament (< 0: a retraction)
+  double deposit = 0;                  // mm of filament that leaves the nozzle as new material
+  double feed = 0;                     // mm/min in force
+  int layer = -1;                      // layer index from the markers (-1 before the first)
+  float width = 0, height = 0;         // bead from the markers (0 if unknown), mm
+  Feature feature = Feature::kUnknown;
+  std::int8_t e_decimals = -1;  // decimals of the E word as written (-1: no E word)
+  bool relative_e = false;      // the extrusion mode in force (M83)
+  bool Extrudes() const { return deposit > 0; }
+  bool MovesXy() const { return from[0] != to[0] || from[1] != to[1]; }
+};
+
+// The streaming interpreter: feed it lines in order; it calls `on_move` for every G0/G1 move.
+class GcodeInterpreter {
+ public:
+  using MoveFn = std::function<void(const ToolpathMove&)>;
+  explicit GcodeInterpreter(MoveFn on_move);
+  // One line without its line break. Throws Error naming the line number for bad input.
+  void Feed(std::string_view line);
+  std::int64_t lines() const { return line_; }
+  bool relative_e() const { return relative_e_; }
+  // The layer heights from the markers (or the first extruding Z), per layer index.
+  const std::vector<double>& layer_z() const { return layer_z_; }
+
+ private:
+  void Comment(std::string_view comment);
+  void Move(std::string_view words, bool rapid);
+  MoveFn on_move_;
+  std::int64_t line_ = 0;
+  std::array<double, 4> pos_{};  // X Y Z E
+  bool relative_xyz_ = false, relative_e_ = false, e_mode_set_ = false;
+  bool extruded_absolute_ = false, extruded_relative_ = false;
+  double feed_ = 0, retracted_ = 0;
+  int layer_ = -1;
+  float width_ = 0, height_ = 0;
+  Feature feature_ = Feature::kUnknown;
+  std::vector<double> layer_z_;
+};
+
+// A whole file read: its text (kept, for the writer), the start offset of every line and the
+// moves in file order.
+struct Toolpath {
+  std::string text;
+  std::vector<std::uint64_t> line_start;  // lines + 1 entries (the last is text.size() + 1)
+  std::vector<ToolpathMove> moves;
+  std::vector<double> layer_z;
+  bool relative_e = false;
+  std::string_view Line(std::int64_t i) const;  // without its line break ("\r\n" or "\n")
+  std::int64_t lines() const { return static_cast<std::int64_t>(line_start.size()) - 1; }
+};
+
+// Reads G-code text (e.g. a file's bytes): every line through a GcodeInterpreter.
+Toolpath ReadToolpath(std::string text);
+// Reads a file (at most kMaxGcodeBytes); errors name the file.
+Toolpath LoadToolpath(const std::string& path);
+
+}  // namespace fusedep
