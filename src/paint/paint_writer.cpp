@@ -149,19 +149,26 @@ class MoveSplitter {
     }
     pieces_.push_back({1.0, r});
     run_ = r;
+    // Pieces after one that ends at the move's end (at the printed precision) are part of it.
+    while (pieces_.size() > 1 && SamePoint(m, pieces_[pieces_.size() - 2].f, 1.0)) {
+      pieces_.pop_back();
+      pieces_.back().f = 1.0;
+    }
     const int d = std::max<int>(m.e_decimals, kMinEDecimals);
     const auto [eb, ee] = FindE(line);
     const std::int64_t word = DecimalUnits(line.substr(eb, ee - eb), d);
     const std::int64_t total = m.relative_e ? word : std::llround(m.e * std::pow(10.0, d));
     const std::int64_t start = m.relative_e ? 0 : word - total;
     std::int64_t done = 0;
+    double prev_f = 0;
     bool first = true;
-    if (pieces_.size() > 1) ++stats_.moves_split;
     for (std::size_t p = 0; p < pieces_.size(); ++p) {
       const bool last = p + 1 == pieces_.size();
       const std::int64_t upto =
           last ? total : std::llround(pieces_[p].f * static_cast<double>(total));
-      if (!last && upto == done) continue;  // prints no E: merged into the next piece
+      // A piece that prints no E, or ends where the last one ends at the printed precision, is
+      // merged into the next piece.
+      if (!last && (upto == done || SamePoint(m, pieces_[p].f, prev_f))) continue;
       const auto mix = runs_.Mix(pieces_[p].run);
       const bool change = !have_mix_ || !std::equal(mix.begin(), mix.end(), mix_.begin());
       if (change) {
@@ -175,6 +182,7 @@ class MoveSplitter {
       } else {
         WritePiece(m, line, pieces_[p].f, m.relative_e ? upto - done : start + upto, d, first,
                    change);
+        if (first) ++stats_.moves_split;
         ++stats_.moves_added;
       }
       const double share = static_cast<double>(upto - done) / static_cast<double>(total);
@@ -182,6 +190,7 @@ class MoveSplitter {
         stats_.filament_mm[i] += m.deposit * share * static_cast<double>(mix[i]) /
                                  static_cast<double>(Pow10(o_.dialect.decimals));
       done = upto;
+      prev_f = pieces_[p].f;
       first = false;
     }
   }
@@ -191,6 +200,14 @@ class MoveSplitter {
     double f;
     std::size_t run;
   };
+  // Whether the points at fractions f and g of the move print the same (3 decimals).
+  static bool SamePoint(const ToolpathMove& m, double f, double g) {
+    for (int i = 0; i < 3; ++i)
+      if (std::llround((m.from[i] + f * (m.to[i] - m.from[i])) * 1000.0) !=
+          std::llround((m.from[i] + g * (m.to[i] - m.from[i])) * 1000.0))
+        return false;
+    return true;
+  }
   double RunEnd(std::size_t r) const { return static_cast<double>(runs_.first[r + 1]) * dv_; }
 
   void WritePiece(const ToolpathMove& m, std::string_view line, double f, std::int64_t e, int d,

@@ -313,7 +313,7 @@ Toolpath ReadToolpath(std::string text) {
     in.Feed(line);
     start = nl + 1;
   }
-  tp.line_start.push_back(all.size() + 1);
+  tp.line_start.push_back(start);  // where a next line would start
   tp.layer_z = in.layer_z();
   tp.relative_e = in.relative_e();
   return tp;

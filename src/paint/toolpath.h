@@ -109,7 +109,7 @@ class GcodeInterpreter {
 // moves in file order.
 struct Toolpath {
   std::string text;
-  std::vector<std::uint64_t> line_start;  // lines + 1 entries (the last is text.size() + 1)
+  std::vector<std::uint64_t> line_start;  // lines + 1 entries (the last: where a next line would start)
   std::vector<ToolpathMove> moves;
   std::vector<double> layer_z;
   bool relative_e = false;

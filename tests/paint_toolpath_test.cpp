@@ -1,0 +1,141 @@
+// The slicer G-code reader: modes, G92, retractions, markers of PrusaSlicer, OrcaSlicer, Cura.
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "paint/toolpath.h"
+#include "util/error.h"
+
+namespace fusedep {
+namespace {
+
+std::string ErrorOf(const std::string& text) {
+  try {
+    ReadToolpath(text);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PaintToolpath, AbsoluteExtrusionWithG92AndRetractions) {
+  const Toolpath tp = ReadToolpath(
+      "G21\nG90\nM82\nG92 E0\nG1 Z0.2 F600\nG1 X10 Y0 E1.5 F1200\nG1 E0.7 F2400 ; retract\n"
+      "G0 X20 Y5\nG1 E1.5 ; unretract\nG1 X30 Y5 E2.5\nG92 E0\nG1 X40 E.25\n");
+  ASSERT_EQ(tp.moves.size(), 7u);
+  EXPECT_DOUBLE_EQ(tp.moves[1].e, 1.5);
+  EXPECT_DOUBLE_EQ(tp.moves[1].deposit, 1.5);
+  EXPECT_EQ(tp.moves[1].e_decimals, 1);
+  EXPECT_NEAR(tp.moves[2].e, -0.8, 1e-12);  // a retraction deposits nothing
+  EXPECT_EQ(tp.moves[2].deposit, 0);
+  EXPECT_FALSE(tp.moves[3].Extrudes());    // travel
+  EXPECT_NEAR(tp.moves[4].e, 0.8, 1e-12);  // the unretraction only pays back
+  EXPECT_NEAR(tp.moves[4].deposit, 0, 1e-12);
+  EXPECT_DOUBLE_EQ(tp.moves[5].deposit, 1.0);
+  EXPECT_DOUBLE_EQ(tp.moves[6].e, 0.25);  // after G92 E0, ".25" is read
+  EXPECT_DOUBLE_EQ(tp.moves[6].from[0], 30);
+  EXPECT_DOUBLE_EQ(tp.moves[6].to[0], 40);
+  EXPECT_DOUBLE_EQ(tp.moves[6].feed, 2400);
+  EXPECT_FALSE(tp.relative_e);
+}
+
+TEST(PaintToolpath, RelativeExtrusion) {
+  const Toolpath tp = ReadToolpath("M83\nG1 X1 E0.5\nG1 E-0.3\nG1 E0.4\nG1 X2 E0.2\n");
+  ASSERT_EQ(tp.moves.size(), 4u);
+  EXPECT_DOUBLE_EQ(tp.moves[0].deposit, 0.5);
+  EXPECT_EQ(tp.moves[1].deposit, 0);
+  EXPECT_NEAR(tp.moves[2].deposit, 0.1, 1e-12);  // 0.1 beyond the retraction: a prime
+  EXPECT_DOUBLE_EQ(tp.moves[3].deposit, 0.2);
+  EXPECT_TRUE(tp.moves[3].relative_e);
+}
+
+TEST(PaintToolpath, PrusaSlicerMarkers) {
+  const Toolpath tp = ReadToolpath(
+      "M83\n;LAYER_CHANGE\n;Z:0.2\n;HEIGHT:0.2\n;TYPE:Solid infill\n;WIDTH:0.45\nG1 X1 E1\n"
+      ";LAYER_CHANGE\n;Z:0.4\n;TYPE:External perimeter\nG1 Z0.4\nG1 X2 E1\n;TYPE:Perimeter\n"
+      "G1 X3 E1\n;TYPE:Internal infill\nG1 X4 E1\n;TYPE:Top solid infill\nG1 X5 E1\n");
+  ASSERT_EQ(tp.layer_z.size(), 2u);
+  EXPECT_DOUBLE_EQ(tp.layer_z[1], 0.4);
+  EXPECT_EQ(tp.moves[0].feature, Feature::kBottomSolid);  // solid infill of the first layer
+  EXPECT_FLOAT_EQ(tp.moves[0].width, 0.45f);
+  EXPECT_FLOAT_EQ(tp.moves[0].height, 0.2f);
+  EXPECT_EQ(tp.moves[0].layer, 0);
+  EXPECT_EQ(tp.moves[2].feature, Feature::kExternalPerimeter);
+  EXPECT_EQ(tp.moves[2].layer, 1);
+  EXPECT_EQ(tp.moves[3].feature, Feature::kPerimeter);
+  EXPECT_EQ(tp.moves[4].feature, Feature::kInfill);
+  EXPECT_EQ(tp.moves[5].feature, Feature::kTopSolid);
+}
+
+TEST(PaintToolpath, OrcaSlicerMarkers) {
+  const Toolpath tp = ReadToolpath(
+      "M83\n; CHANGE_LAYER\n; Z_HEIGHT: 0.2\n; LAYER_HEIGHT: 0.2\n; FEATURE: Outer wall\n"
+      "; LINE_WIDTH: 0.42\nG1 X1 E1\n; FEATURE: Inner wall\nG1 X2 E1\n; FEATURE: Sparse infill\n"
+      "G1 X3 E1\n; CHANGE_LAYER\n; FEATURE: Top surface\nG1 X4 E1\n; FEATURE: Bottom surface\n"
+      "G1 X5 E1\n");
+  EXPECT_EQ(tp.moves[0].feature, Feature::kExternalPerimeter);
+  EXPECT_FLOAT_EQ(tp.moves[0].width, 0.42f);
+  EXPECT_FLOAT_EQ(tp.moves[0].height, 0.2f);
+  EXPECT_EQ(tp.moves[1].feature, Feature::kPerimeter);
+  EXPECT_EQ(tp.moves[2].feature, Feature::kInfill);
+  EXPECT_EQ(tp.moves[3].feature, Feature::kTopSolid);
+  EXPECT_EQ(tp.moves[3].layer, 1);
+  EXPECT_EQ(tp.moves[4].feature, Feature::kBottomSolid);
+}
+
+TEST(PaintToolpath, CuraMarkers) {
+  const Toolpath tp = ReadToolpath(
+      ";FLAVOR:Marlin\nM82 ;absolute extrusion mode\nG92 E0\n;LAYER:0\n;TYPE:WALL-OUTER\n"
+      "G1 X1 E1\n;TYPE:WALL-INNER\nG1 X2 E2\n;TYPE:SKIN\nG1 X3 E3\n;TYPE:FILL\nG1 X4 E4\n"
+      ";LAYER:1\n;TYPE:SUPPORT\nG1 X5 E5\n;TYPE:SKIRT\nG1 X6 E6\n");
+  EXPECT_EQ(tp.moves[0].feature, Feature::kExternalPerimeter);
+  EXPECT_EQ(tp.moves[1].feature, Feature::kPerimeter);
+  EXPECT_EQ(tp.moves[2].feature, Feature::kTopSolid);
+  EXPECT_EQ(tp.moves[3].feature, Feature::kInfill);
+  EXPECT_EQ(tp.moves[4].feature, Feature::kSupport);
+  EXPECT_EQ(tp.moves[4].layer, 1);
+  EXPECT_EQ(tp.moves[5].feature, Feature::kSkirt);
+  for (const ToolpathMove& m : tp.moves) EXPECT_DOUBLE_EQ(m.deposit, 1.0);
+}
+
+TEST(PaintToolpath, LinesAreKeptAsWritten) {
+  const std::string text = "; hello\r\nM83\r\nM104 S200 ; heat\nG1 X1 E1 ; go\n";
+  const Toolpath tp = ReadToolpath(text);
+  ASSERT_EQ(tp.lines(), 4);
+  EXPECT_EQ(tp.Line(0), "; hello");
+  EXPECT_EQ(tp.Line(2), "M104 S200 ; heat");
+  EXPECT_EQ(tp.Line(3), "G1 X1 E1 ; go");
+  EXPECT_EQ(tp.moves[0].line, 3);
+}
+
+TEST(PaintToolpath, ArcsAreRefusedNamingTheSlicerSettings) {
+  const std::string e = ErrorOf("M83\nG1 X1 E1\nG2 X5 Y5 I2 J0 E1\n");
+  EXPECT_NE(e.find("line 3"), std::string::npos) << e;
+  EXPECT_NE(e.find("arc_fitting"), std::string::npos) << e;
+  EXPECT_NE(e.find("enable_arc_fitting"), std::string::npos) << e;
+  EXPECT_NE(e.find("Arc Welder"), std::string::npos) << e;
+}
+
+TEST(PaintToolpath, BadInputIsAnErrorNamingTheLine) {
+  EXPECT_NE(ErrorOf("G1 X1 E1\n").find("unknown extrusion mode"), std::string::npos);
+  EXPECT_NE(ErrorOf("M82\nG1 X1 E1\nM83\nG1 X2 E1\n").find("mixed extrusion mode"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 Xnan E1\n").find("line 2"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 X1 Ynan\n").find("not a finite number"), std::string::npos);
+  EXPECT_NE(ErrorOf("G20\n").find("inches"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG91\nG1 X1 E1\n").find("G91"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\n" + std::string(5000, 'G') + "\n").find("longer than"),
+            std::string::npos);
+  // A switch of mode after the last extrusion (end code) is fine.
+  EXPECT_EQ(ErrorOf("M83\nG1 X1 E1\nM82\nG1 X5\n"), "");
+}
+
+TEST(PaintToolpath, FeatureNamesRoundTrip) {
+  for (int k = 0; k < static_cast<int>(Feature::kCount); ++k)
+    EXPECT_STRNE(FeatureName(static_cast<Feature>(k)), "");
+  EXPECT_EQ(FeatureOf("  external PERIMETER "), Feature::kExternalPerimeter);
+  EXPECT_EQ(FeatureOf("Something new"), Feature::kUnknown);
+}
+
+}  // namespace
+}  // namespace fusedep
