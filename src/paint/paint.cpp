@@ -10,6 +10,7 @@
 #include "color/color_space.h"
 #include "color/delta_e.h"
 #include "fusedep/version.h"
+#include "image/image.h"
 #include "paint/preview.h"
 #include "print/nozzle.h"
 #include "util/error.h"
@@ -97,21 +98,36 @@ std::string Header(const std::vector<std::string>& names, const VolumeNozzle& no
 PaintJob MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
                       const KubelkaMunk& km, const NozzleParams& nozzle) {
   PaintJob j;
+  j.steps = steps.count;
   // Until the controllers take per-step weights, the job is a path of T steps (the controllers
-  // use it to count and order steps) and the weights are kept beside it.
-  j.path = std::make_unique<Path>(Path::Serpentine(static_cast<int>(steps.count), 1));
+  // use it to count and order steps) and the weights are kept beside it. A path is at most
+  // kMaxImageSide steps a row: the serpentine has H rows of W, padded at the end with copies of
+  // the last step (fewer than H of them, planned and then dropped).
+  const std::int64_t rows = (steps.count + kMaxImageSide - 1) / kMaxImageSide;
+  const std::int64_t cols = (steps.count + rows - 1) / rows;
+  const auto padded = static_cast<std::size_t>(rows * cols);
+  const auto n = static_cast<std::size_t>(inverse.materials);
+  const auto t = static_cast<std::size_t>(steps.count);
+  for (std::size_t k = t; k < padded; ++k) {
+    for (int c = 0; c < 3; ++c) target_lab.push_back(target_lab[(t - 1) * 3 + c]);
+    for (std::size_t i = 0; i < n; ++i) inverse.w.push_back(inverse.w[(t - 1) * n + i]);
+  }
+  j.path = std::make_unique<Path>(Path::Serpentine(static_cast<int>(cols), static_cast<int>(rows)));
   j.job.path = j.path.get();
   j.job.target_lab = std::move(target_lab);
   j.job.inverse = std::move(inverse);
   j.job.km = &km;
   j.job.nozzle = nozzle;
   j.weight = steps.weight;
+  j.weight.resize(padded, 0.0f);
   return j;
 }
 
 Mixtures PlanPaintJob(const PaintJob& job, Controller& controller,
                       const ControllerProgressFn& progress) {
-  return controller.Plan(job.job, progress);
+  Mixtures u = controller.Plan(job.job, progress);
+  u.w.resize(static_cast<std::size_t>(job.steps) * static_cast<std::size_t>(u.materials));
+  return u;
 }
 
 PaintScore ScorePlan(const PaintJob& job, const PaintSteps& steps, Mixtures commands,

@@ -33,15 +33,16 @@ struct PaintSettings {
 };
 
 // The planner's job for resampled steps: targets (T x 3 CIELAB), inverses (T x N) and the steps'
-// weights, on a path of T steps. Holds the path the job points to.
+// weights, on a path of (at least) T steps. Holds the path the job points to.
 struct PaintJob {
+  std::int64_t steps = 0;  // T
   std::unique_ptr<Path> path;
   Job job;
   std::vector<float> weight;  // T: what the planner is to weight each step's error by
 };
 PaintJob MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
                       const KubelkaMunk& km, const NozzleParams& nozzle);
-// Plans a job with a controller: the one place the paint pipeline calls a planner.
+// Plans a job with a controller: the one place the paint pipeline calls a planner. Returns T rows.
 Mixtures PlanPaintJob(const PaintJob& job, Controller& controller,
                       const ControllerProgressFn& progress = {});
 

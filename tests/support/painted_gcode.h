@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -108,6 +109,82 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
     p.moves.push_back(m);
   }
   return p;
+}
+
+inline bool IsInserted(const std::string& line) {
+  for (const char* p : {"M165", "M163", "M164", "M567", "; painted by", "; mix channel",
+                        "; nozzle:", "; mixes merged"})
+    if (line.rfind(p, 0) == 0) return true;
+  return false;
+}
+
+// The line without its E word and mix factors (what a split keeps from the original line).
+inline std::string Skeleton(const std::string& line) {
+  std::string out;
+  std::istringstream in(line.substr(0, line.find(';')));
+  std::string w;
+  while (in >> w)
+    if (std::string("EABCDHI").find(w[0]) == std::string::npos || out.empty()) out += w + " ";
+  return out + (line.find(';') == std::string::npos ? "" : line.substr(line.find(';')));
+}
+
+// What CheckCorrespondence found: original moves split, and pieces added.
+struct Correspondence {
+  int split_moves = 0, pieces = 0;
+};
+
+// Walks the original and the painted file side by side: every original line that is not an
+// extruding move is in the painted file unchanged and in order (after the inserted mix commands
+// and header); every extruding move is a run of G1 pieces ending in the original line (its E
+// value changed), each piece ending on the original segment, further along it, and their E adding
+// up to the original E within 1e-9 mm.
+inline Correspondence CheckCorrespondence(const RunProgram& orig, const RunProgram& painted) {
+  std::map<int, const RunMove*> orig_move, painted_move;
+  for (const RunMove& m : orig.moves) orig_move[m.line] = &m;
+  for (const RunMove& m : painted.moves) painted_move[m.line] = &m;
+  Correspondence c;
+  std::size_t pi = 0;
+  for (std::size_t li = 0; li < orig.lines.size(); ++li) {
+    while (pi < painted.lines.size() && IsInserted(painted.lines[pi])) ++pi;
+    EXPECT_LT(pi, painted.lines.size());
+    if (pi >= painted.lines.size()) return c;
+    const auto om = orig_move.find(static_cast<int>(li));
+    if (om == orig_move.end() || om->second->deposit <= 0) {
+      EXPECT_EQ(painted.lines[pi], orig.lines[li]) << "original line " << li + 1;
+      ++pi;
+      continue;
+    }
+    const RunMove& o = *om->second;
+    const double len2 = std::pow(o.x1 - o.x0, 2) + std::pow(o.y1 - o.y0, 2);
+    double e = 0, last_f = 0;
+    int pieces = 0;
+    while (true) {
+      while (pi < painted.lines.size() && IsInserted(painted.lines[pi])) ++pi;
+      const auto pm = painted_move.find(static_cast<int>(pi));
+      EXPECT_NE(pm, painted_move.end()) << "original line " << li + 1;
+      if (pm == painted_move.end()) return c;
+      const RunMove& p = *pm->second;
+      e += p.e;
+      // The piece ends on the original segment, further along than the last one.
+      if (len2 > 0) {
+        const double f = ((p.x1 - o.x0) * (o.x1 - o.x0) + (p.y1 - o.y0) * (o.y1 - o.y0)) / len2;
+        const double px = o.x0 + f * (o.x1 - o.x0), py = o.y0 + f * (o.y1 - o.y0);
+        EXPECT_LT(std::hypot(p.x1 - px, p.y1 - py), 1e-3) << painted.lines[pi];
+        EXPECT_GE(f, last_f - 1e-6) << painted.lines[pi];
+        EXPECT_LE(f, 1 + 1e-6) << painted.lines[pi];
+        last_f = f;
+      }
+      ++pi;
+      ++pieces;
+      if (Skeleton(p.text) == Skeleton(o.text)) break;
+    }
+    EXPECT_NEAR(e, o.e, 1e-9) << "original line " << li + 1 << ": " << o.text;
+    if (pieces > 1) ++c.split_moves;
+    c.pieces += pieces - 1;
+  }
+  while (pi < painted.lines.size() && IsInserted(painted.lines[pi])) ++pi;
+  EXPECT_EQ(pi, painted.lines.size());
+  return c;
 }
 
 // Slices `stl` with PrusaSlicer and `ini` into `out`; false when prusa-slicer is not installed

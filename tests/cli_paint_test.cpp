@@ -1,0 +1,161 @@
+// fusedep paint end to end on real PrusaSlicer slices: outputs, the painted G-code read back,
+// the planners' order on visible DeltaE, and bad input (exit 1, one line, no outputs).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "image/image.h"
+#include "support/painted_gcode.h"
+#include "support/run_cli.h"
+#include "support/temp_dir.h"
+
+namespace fusedep {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::PaintData;
+using testing::Quote;
+using testing::RunFusedep;
+
+std::string ReadText(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Vertical stripes of two colours, `stripes` of them across.
+fs::path StripesPng(const testing::TempDir& dir, int stripes) {
+  Image img;
+  img.width = 8 * stripes;
+  img.height = 8;
+  img.rgb.resize(img.Pixels() * 3);
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x) {
+      const bool a = (x / 8) % 2 == 0;
+      const std::uint8_t c[3] = {static_cast<std::uint8_t>(a ? 255 : 32),
+                                 static_cast<std::uint8_t>(a ? 32 : 96),
+                                 static_cast<std::uint8_t>(a ? 32 : 255)};
+      for (int i = 0; i < 3; ++i)
+        img.rgb[(static_cast<std::size_t>(y) * img.width + x) * 3 + i] = c[i];
+    }
+  const fs::path p = dir / "stripes.png";
+  SavePng(p, img);
+  return p;
+}
+
+class CliPaint : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!testing::HavePrusaSlicer()) GTEST_SKIP() << "prusa-slicer is not installed";
+  }
+  std::string Slice(const std::string& model) {
+    const fs::path out = dir_ / (model + ".gcode");
+    testing::Slice(PaintData("data/models/" + model + ".stl"),
+                   PaintData("tests/data/paint/prusa.ini"), out);
+    return out.string();
+  }
+  // One gamut table for every test of this file (a cache keyed by the materials' hash).
+  std::string Env() const {
+    return "FUSEDEP_CACHE_DIR=" +
+           Quote((fs::temp_directory_path() / "fusedep-paint-test-cache").string());
+  }
+  testing::TempDir dir_;
+};
+
+TEST_F(CliPaint, PaintsARealSliceAndTheGcodeReadsBack) {
+  const std::string gcode = Slice("vase");
+  const fs::path out = dir_ / "out";
+  const auto r = RunFusedep("paint " + Quote(gcode) + " --color " +
+                                Quote("image:" + StripesPng(dir_, 6).string() + ":cylinder") +
+                                " -o " + Quote(out.string()) + " --planner delay --nozzle " +
+                                Quote(PaintData("tests/data/paint/small-nozzle.json").string()),
+                            Env());
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const char* f : {"painted.gcode", "preview.png", "metrics.json", "layers.svg"})
+    EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
+  const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
+  for (const char* k : {"de76_mean", "de76_p95", "de2000_mean", "de2000_p95", "steps",
+                        "moves_added", "filament_mm", "print_seconds", "visible_steps"})
+    EXPECT_TRUE(m.contains(k)) << k;
+  EXPECT_GT(m["visible_steps"].get<int>(), 0);
+  EXPECT_LT(m["visible_steps"].get<int>(), m["steps"].get<int>());  // infill and inner walls
+  EXPECT_GT(m["moves_added"].get<int>(), 0);
+  const Image preview = LoadImage(out / "preview.png");
+  EXPECT_EQ(preview.width, 2 * 360);
+  EXPECT_EQ(preview.height, 2 * 360);
+
+  const std::string original = ReadText(gcode), painted = ReadText(out / "painted.gcode");
+  const auto c =
+      testing::CheckCorrespondence(testing::RunGcode(original, 5), testing::RunGcode(painted, 5));
+  EXPECT_EQ(c.pieces, m["moves_added"].get<int>());
+  EXPECT_NE(painted.find("\nM165 A"), std::string::npos);
+  EXPECT_NE(ReadText(out / "layers.svg").find("<polyline"), std::string::npos);
+}
+
+// Visible DeltaE76 must order optimal < delay < naive: on stripes projected from the front and
+// on colour bands along Z.
+TEST_F(CliPaint, OptimalBeatsDelayBeatsNaiveOnVisibleSteps) {
+  const std::string gcode = Slice("box");
+  // Stripes with a small chamber (colour changes within a wall); colour bands along Z with the
+  // shipped nozzle (changes within a few layers).
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"image:" + StripesPng(dir_, 4).string() + ":-y", "tests/data/paint/small-nozzle.json"},
+      {"gradient:z:#ff2020,#2060ff,#ff2020,#2060ff,#ff2020,#2060ff", "data/nozzles/default.json"}};
+  for (const auto& [source, nozzle] : cases) {
+    SCOPED_TRACE(source);
+    const fs::path out = dir_ / "order";
+    const auto r = RunFusedep("paint " + Quote(gcode) + " --color " + Quote(source) + " -o " +
+                                  Quote(out.string()) + " --planner optimal --compare delay,naive" +
+                                  " --nozzle " + Quote(PaintData(nozzle).string()),
+                              Env());
+    ASSERT_EQ(r.status, 0) << r.output;
+    const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
+    const double optimal = m["de76_mean"], delay = m["baselines"][0]["de76_mean"],
+                 naive = m["baselines"][1]["de76_mean"];
+    EXPECT_EQ(m["baselines"][0]["planner"], "delay");
+    EXPECT_LT(optimal, delay);
+    EXPECT_LT(delay, naive);
+  }
+}
+
+TEST_F(CliPaint, BadInputIsOneLineAndNoOutput) {
+  const fs::path ok = Slice("box");
+  struct Case {
+    std::string gcode, color, expect;
+  };
+  auto file = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir_ / name) << text;
+    return (dir_ / name).string();
+  };
+  const std::vector<Case> cases = {
+      {file("nan.gcode", "M83\nG1 X1 E1\nG1 Xnan Y2 E1\n"), "gradient:z:#ff0000,#0000ff", "line 3"},
+      {file("mode.gcode", "G1 X1 E1\n"), "gradient:z:#ff0000,#0000ff", "extrusion mode"},
+      {file("mixed.gcode", "M82\nG1 X1 E1\nM83\nG1 X2 E1\n"), "gradient:z:#ff0000,#0000ff",
+       "mixed extrusion mode"},
+      {file("arc.gcode", "M83\nG1 X1 E1\nG3 X2 Y2 I1 J0 E1\n"), "gradient:z:#ff0000,#0000ff",
+       "arc_fitting"},
+      {ok.string(), "image:" + (dir_ / "missing.png").string(), "missing.png"},
+      {ok.string(), "gradient:z:#ff0000", "two colours"},
+      {ok.string(), "texture:x.obj", "unknown colour source"},
+      {(dir_ / "absent.gcode").string(), "gradient:z:#ff0000,#0000ff", "absent.gcode"},
+  };
+  for (const Case& c : cases) {
+    const fs::path out = dir_ / "bad";
+    const auto r = RunFusedep(
+        "paint " + Quote(c.gcode) + " --color " + Quote(c.color) + " -o " + Quote(out.string()),
+        Env());
+    EXPECT_EQ(r.status, 1) << c.gcode << " " << c.color << ": " << r.output;
+    EXPECT_NE(r.output.find("fusedep: error: "), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find(c.expect), std::string::npos) << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+    EXPECT_FALSE(fs::exists(out / "painted.gcode")) << c.gcode;
+    EXPECT_FALSE(fs::exists(out / "metrics.json")) << c.gcode;
+  }
+}
+
+}  // namespace
+}  // namespace fusedep
