@@ -24,7 +24,7 @@ FUZZ_SMOKE_SECONDS ?= 3
 CCACHE := $(shell command -v ccache 2>/dev/null)
 
 .PHONY: all deps build run test bench clean eval regression-figures fuzz-build fuzz fuzz-smoke \
-  format-check
+  format-check paint-demo
 
 all: build
 
@@ -39,6 +39,17 @@ run: build
 	$(BUILD)/fusedep print $(SAMPLE) -o out/astronaut
 	@echo "Look at out/astronaut/: target.png (gamut-mapped target), print.png (simulated print),"
 	@echo "metrics.json (PSNR, SSIM, DeltaE), feedrates.csv and print.gcode (for the printer)."
+
+# make paint-demo: slices the bundled demo vase with PrusaSlicer and paints it with colour bands
+# along Z (README, "Painting a sliced object"); outputs in out/paint-demo/.
+PAINT_COLOR ?= gradient:z:\#e02020,\#f0d020,\#2040e0,\#20a040,\#e02020
+paint-demo: build
+	@mkdir -p out/paint-demo
+	prusa-slicer --export-gcode --load data/slicer/prusa-0.4mm.ini \
+	  --output out/paint-demo/demo-vase.gcode data/models/demo-vase.stl
+	$(BUILD)/fusedep paint out/paint-demo/demo-vase.gcode --color '$(PAINT_COLOR)' \
+	  -o out/paint-demo --planner optimal --compare delay,naive
+	@echo "Look at out/paint-demo/: preview.png, layers.svg, metrics.json; painted.gcode is for the printer."
 
 test: build fuzz-build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)

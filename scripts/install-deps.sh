@@ -13,6 +13,7 @@ packages=(
   clang-format                           # .ci/run fails on formatting drift
   chromium                               # headless check of eval's index.html (cli_eval_test)
   clang libclang-rt-dev libomp-dev       # make fuzz / make test: libFuzzer, ASan, UBSan, OpenMP
+  prusa-slicer                           # slices the test meshes headless (fusedep paint's tests)
 )
 
 missing=()

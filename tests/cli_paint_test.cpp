@@ -55,7 +55,7 @@ class CliPaint : public ::testing::Test {
   std::string Slice(const std::string& model) {
     const fs::path out = dir_ / (model + ".gcode");
     testing::Slice(PaintData("data/models/" + model + ".stl"),
-                   PaintData("tests/data/paint/prusa.ini"), out);
+                   PaintData("data/slicer/prusa-0.4mm.ini"), out);
     return out.string();
   }
   // One gamut table for every test of this file (a cache keyed by the materials' hash).

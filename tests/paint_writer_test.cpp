@@ -98,7 +98,7 @@ TEST(PaintWriter, RealSliceKeepsEveryMoveAndSetsThePlannedMix) {
   testing::TempDir dir;
   const std::string text =
       testing::Slice(testing::PaintData("data/models/cylinder.stl"),
-                     testing::PaintData("tests/data/paint/prusa.ini"), dir / "cylinder.gcode");
+                     testing::PaintData("data/slicer/prusa-0.4mm.ini"), dir / "cylinder.gcode");
   ASSERT_NE(text.find(";TYPE:External perimeter"), std::string::npos);
   for (const MixDialect& d : Dialects()) {
     SCOPED_TRACE(static_cast<int>(d.marlin_mixing) + 10 * static_cast<int>(d.flavor));
