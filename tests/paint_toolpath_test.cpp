@@ -123,6 +123,8 @@ TEST(PaintToolpath, BadInputIsAnErrorNamingTheLine) {
   EXPECT_NE(ErrorOf("M83\nG1 Xnan E1\n").find("line 2"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG1 X1 Ynan\n").find("not a finite number"), std::string::npos);
   EXPECT_NE(ErrorOf("G20\n").find("inches"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 X1e5 E1\n").find("two E words"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 X1 X2\n").find("line 2"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG91\nG1 X1 E1\n").find("G91"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\n" + std::string(5000, 'G') + "\n").find("longer than"),
             std::string::npos);

@@ -86,23 +86,6 @@ MixRuns PlanRuns(const Mixtures& u, double tol, int decimals) {
   return runs;
 }
 
-// The E word's number in a line's command part: [begin, end) offsets, or begin = npos.
-std::pair<std::size_t, std::size_t> FindE(std::string_view line) {
-  const std::size_t cmd_end = std::min(line.find(';'), line.size());
-  for (std::size_t i = 1; i < cmd_end; ++i) {
-    if ((line[i] == 'E' || line[i] == 'e') &&
-        (line[i - 1] == ' ' || line[i - 1] == '\t' ||
-         std::isdigit(static_cast<unsigned char>(line[i - 1])) || line[i - 1] == '.')) {
-      std::size_t j = i + 1;
-      while (j < cmd_end && (std::isdigit(static_cast<unsigned char>(line[j])) || line[j] == '.' ||
-                             line[j] == '-' || line[j] == '+'))
-        ++j;
-      return {i + 1, j};
-    }
-  }
-  return {std::string_view::npos, 0};
-}
-
 // An exact decimal ("-1.25", ".5", "+3") in units of 10^-decimals (decimals >= its digits).
 std::int64_t DecimalUnits(std::string_view s, int decimals) {
   bool neg = false;
@@ -155,7 +138,7 @@ class MoveSplitter {
       pieces_.back().f = 1.0;
     }
     const int d = std::max<int>(m.e_decimals, kMinEDecimals);
-    const auto [eb, ee] = FindE(line);
+    const std::size_t eb = m.e_begin, ee = m.e_end;
     const std::int64_t word = DecimalUnits(line.substr(eb, ee - eb), d);
     const std::int64_t total = m.relative_e ? word : std::llround(m.e * std::pow(10.0, d));
     const std::int64_t start = m.relative_e ? 0 : word - total;

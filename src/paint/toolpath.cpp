@@ -111,6 +111,22 @@ bool ParseNumber(std::string_view s, double* value, int* decimals) {
   return true;
 }
 
+// The index of axis letter X Y Z E (any case) in X Y Z E order, or -1.
+int AxisIndex(char c) {
+  switch (std::toupper(static_cast<unsigned char>(c))) {
+    case 'X':
+      return 0;
+    case 'Y':
+      return 1;
+    case 'Z':
+      return 2;
+    case 'E':
+      return 3;
+    default:
+      return -1;
+  }
+}
+
 }  // namespace
 
 const char* FeatureName(Feature f) { return kFeatureNames[static_cast<int>(f)]; }
@@ -155,6 +171,7 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
   m.line = line_ - 1;
   m.from = {pos_[0], pos_[1], pos_[2]};
   std::array<double, 4> next = pos_;
+  int seen = 0;  // bits of the X Y Z E F words met
   std::size_t i = 0;
   while (i < words.size()) {
     const char letter = static_cast<char>(std::toupper(static_cast<unsigned char>(words[i])));
@@ -169,9 +186,12 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
     double v = 0;
     int decimals = 0;
     const std::string_view num = words.substr(i + 1, j - i - 1);
-    const char* axes = "XYZE";
-    const char* axis = std::strchr(axes, letter);
-    if (axis || letter == 'F') {
+    const int axis = AxisIndex(letter);
+    if (axis >= 0 || letter == 'F') {
+      const int bit = axis >= 0 ? 1 << axis : 16;
+      if (seen & bit)
+        throw Error(fmt::format("G-code line {}: two {} words in one move", line_, letter));
+      seen |= bit;
       if (!ParseNumber(num, &v, &decimals))
         throw Error(
             fmt::format("G-code line {}: {} word '{}' is not a finite number", line_, letter, num));
@@ -187,9 +207,10 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
         m.e = relative_e_ ? v : v - pos_[3];
         next[3] = relative_e_ ? pos_[3] + v : v;
         m.e_decimals = static_cast<std::int8_t>(std::min(decimals, 12));
+        m.e_begin = static_cast<std::uint16_t>(num.data() - raw_line_);
+        m.e_end = static_cast<std::uint16_t>(m.e_begin + num.size());
       } else {
-        const int k = static_cast<int>(axis - axes);
-        next[k] = relative_xyz_ ? pos_[k] + v : v;
+        next[axis] = relative_xyz_ ? pos_[axis] + v : v;
       }
     }
     i = j;
@@ -229,6 +250,7 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
 
 void GcodeInterpreter::Feed(std::string_view line) {
   ++line_;
+  raw_line_ = line.data();
   if (line_ > kMaxGcodeLines)
     throw Error(fmt::format("G-code: more than {} lines", kMaxGcodeLines));
   if (line.size() > kMaxGcodeLine)
@@ -269,10 +291,9 @@ void GcodeInterpreter::Feed(std::string_view line) {
     } else if (code == 91) {
       relative_xyz_ = true;
     } else if (code == 92) {
-      const char* axes = "XYZE";
       for (std::size_t i = 0; i < words.size(); ++i) {
-        const char* axis = std::strchr(axes, std::toupper(static_cast<unsigned char>(words[i])));
-        if (!axis || words[i] == ' ') continue;
+        const int axis = AxisIndex(words[i]);
+        if (axis < 0) continue;
         std::size_t j = i + 1;
         while (j < words.size() && words[j] != ' ' && words[j] != '\t') ++j;
         double v = 0;
@@ -280,7 +301,7 @@ void GcodeInterpreter::Feed(std::string_view line) {
         if (!ParseNumber(words.substr(i + 1, j - i - 1), &v, &d))
           throw Error(fmt::format("G-code line {}: G92 word '{}' is not a finite number", line_,
                                   words.substr(i, j - i)));
-        pos_[static_cast<std::size_t>(axis - axes)] = v;
+        pos_[static_cast<std::size_t>(axis)] = v;
         i = j;
       }
     }

@@ -19,8 +19,8 @@
 // pulls `-E` mm back; the following E > 0 first pays that back (an unretraction), and only what
 // it extrudes beyond it is new material through the chamber (DepositMm). A travel is a move with
 // no deposited material.
-// Bad input (non-finite or unparsable numbers, a line longer than kMaxGcodeLine bytes, more than
-// kMaxGcodeLines lines) is an Error naming the line number.
+// Bad input (non-finite or unparsable numbers, a word twice in one move, a line longer than
+// kMaxGcodeLine bytes, more than kMaxGcodeLines lines) is an Error naming the line number.
 #pragma once
 #include <array>
 #include <cstdint>
@@ -72,8 +72,9 @@ struct ToolpathMove {
   int layer = -1;                      // layer index from the markers (-1 before the first)
   float width = 0, height = 0;         // bead from the markers (0 if unknown), mm
   Feature feature = Feature::kUnknown;
-  std::int8_t e_decimals = -1;  // decimals of the E word as written (-1: no E word)
-  bool relative_e = false;      // the extrusion mode in force (M83)
+  std::int8_t e_decimals = -1;           // decimals of the E word as written (-1: no E word)
+  std::uint16_t e_begin = 0, e_end = 0;  // the E word's number: byte offsets in the line
+  bool relative_e = false;               // the extrusion mode in force (M83)
   bool Extrudes() const { return deposit > 0; }
   bool MovesXy() const { return from[0] != to[0] || from[1] != to[1]; }
 };
@@ -94,6 +95,7 @@ class GcodeInterpreter {
   void Comment(std::string_view comment);
   void Move(std::string_view words, bool rapid);
   MoveFn on_move_;
+  const char* raw_line_ = nullptr;  // the line being read, as fed
   std::int64_t line_ = 0;
   std::array<double, 4> pos_{};  // X Y Z E
   bool relative_xyz_ = false, relative_e_ = false, e_mode_set_ = false;
@@ -109,7 +111,8 @@ class GcodeInterpreter {
 // moves in file order.
 struct Toolpath {
   std::string text;
-  std::vector<std::uint64_t> line_start;  // lines + 1 entries (the last: where a next line would start)
+  std::vector<std::uint64_t>
+      line_start;  // lines + 1 entries (the last: where a next line would start)
   std::vector<ToolpathMove> moves;
   std::vector<double> layer_z;
   bool relative_e = false;

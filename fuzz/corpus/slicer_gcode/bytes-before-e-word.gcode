@@ -1,0 +1,12 @@
+;FLAVOR:Marlin
+M82 ;absolute extrusion mode
+G92 E0
+;LAYER:0
+;TYPE:WALL-OUTER
+G1 F1200 ¤ÎÏß¦ÎÏßE1
+G1 X20 Y10 E2.5
+G1 E1.7 F2400
+G0 X5 Y5
+G1 E2.5
+;TYPE:FILL
+G1 X6 Y7 E3

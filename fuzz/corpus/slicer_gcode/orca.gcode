@@ -1,0 +1,8 @@
+M83
+; CHANGE_LAYER
+; FEATURE: Outer wall
+; LINE_WIDTH: 0.42
+G1 X1 Y1 E.5
+G1 X2 Y1 E.5
+; FEATURE: Sparse infill
+G1 X3 Y2 E0.3
