@@ -125,6 +125,9 @@ TEST(PaintToolpath, BadInputIsAnErrorNamingTheLine) {
   EXPECT_NE(ErrorOf("G20\n").find("inches"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG1 X1e5 E1\n").find("two E words"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG1 X1 X2\n").find("line 2"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 X1 E1111111111111111111\n").find("out of range"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 X1 E0.123456789\n").find("decimals"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG92 X1e9\n").find("line 2"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG91\nG1 X1 E1\n").find("G91"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\n" + std::string(5000, 'G') + "\n").find("longer than"),
             std::string::npos);

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "print/printer.h"
 #include "util/error.h"
 #include "util/files.h"
 
@@ -165,6 +166,16 @@ void GcodeInterpreter::Comment(std::string_view c) {
   }
 }
 
+void GcodeInterpreter::CheckRange(char letter, double v, int decimals) const {
+  const bool e = letter == 'E' || letter == 'e';
+  if (std::abs(v) > (e ? kMaxFilament : kMaxCoordinate))
+    throw Error(fmt::format("G-code line {}: {} {} is out of range (at most {} mm)", line_, letter,
+                            v, e ? kMaxFilament : kMaxCoordinate));
+  if (e && decimals > kMaxEDecimals)
+    throw Error(fmt::format("G-code line {}: E with {} decimals (at most {})", line_, decimals,
+                            kMaxEDecimals));
+}
+
 void GcodeInterpreter::Move(std::string_view words, bool rapid) {
   (void)rapid;
   ToolpathMove m;
@@ -195,6 +206,7 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
       if (!ParseNumber(num, &v, &decimals))
         throw Error(
             fmt::format("G-code line {}: {} word '{}' is not a finite number", line_, letter, num));
+      CheckRange(letter, v, decimals);
       if (letter == 'F') {
         if (v <= 0) throw Error(fmt::format("G-code line {}: feed rate F{} <= 0", line_, v));
         feed_ = v;
@@ -301,6 +313,7 @@ void GcodeInterpreter::Feed(std::string_view line) {
         if (!ParseNumber(words.substr(i + 1, j - i - 1), &v, &d))
           throw Error(fmt::format("G-code line {}: G92 word '{}' is not a finite number", line_,
                                   words.substr(i, j - i)));
+        CheckRange(words[i], v, d);
         pos_[static_cast<std::size_t>(axis)] = v;
         i = j;
       }

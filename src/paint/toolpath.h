@@ -19,8 +19,9 @@
 // pulls `-E` mm back; the following E > 0 first pays that back (an unretraction), and only what
 // it extrudes beyond it is new material through the chamber (DepositMm). A travel is a move with
 // no deposited material.
-// Bad input (non-finite or unparsable numbers, a word twice in one move, a line longer than
-// kMaxGcodeLine bytes, more than kMaxGcodeLines lines) is an Error naming the line number.
+// Bad input (non-finite, unparsable or out-of-range numbers, a word twice in one move, a line
+// longer than kMaxGcodeLine bytes, more than kMaxGcodeLines lines) is an Error naming the line
+// number.
 #pragma once
 #include <array>
 #include <cstdint>
@@ -34,6 +35,7 @@ namespace fusedep {
 inline constexpr std::size_t kMaxGcodeLine = 4096;           // bytes
 inline constexpr std::int64_t kMaxGcodeLines = 200'000'000;  // lines
 inline constexpr std::uint64_t kMaxGcodeBytes = 4ull << 30;  // a file, bytes
+inline constexpr int kMaxEDecimals = 8;                      // decimals of an E word
 
 // The feature kinds fusedep distinguishes (each slicer's names map onto these; FeatureOf).
 enum class Feature : std::uint8_t {
@@ -94,6 +96,9 @@ class GcodeInterpreter {
  private:
   void Comment(std::string_view comment);
   void Move(std::string_view words, bool rapid);
+  // Throws unless |v| is within print/printer.h's kMaxCoordinate (X Y Z F) or kMaxFilament (E)
+  // and an E word has at most kMaxEDecimals decimals.
+  void CheckRange(char letter, double v, int decimals) const;
   MoveFn on_move_;
   const char* raw_line_ = nullptr;  // the line being read, as fed
   std::int64_t line_ = 0;
