@@ -51,7 +51,7 @@ endif()
 configure_file(src/util/version.h.in ${CMAKE_BINARY_DIR}/generated/fusedep/version.h @ONLY)
 
 # Each folder under src/ is one library layer; a layer depends only on the layers before it.
-set(FUSEDEP_LAYERS util image color print control learn eval)
+set(FUSEDEP_LAYERS util image color print control learn eval run)
 set(FUSEDEP_LIBS "")
 foreach(layer IN LISTS FUSEDEP_LAYERS)
   file(GLOB layer_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${layer}/*.cpp)
@@ -81,7 +81,9 @@ file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/cli/*.cpp)
 add_executable(fusedep ${cli_sources})
 target_link_libraries(fusedep PRIVATE ${FUSEDEP_LIBS} CLI11::CLI11)
 if(FUSEDEP_HAS_LEARN)
-  target_link_libraries(fusedep PRIVATE fusedep_learn)
+  # The whole layer: its planners register themselves from static initialisers (learned_planner.cpp)
+  # that nothing else references, which a plain static link would drop.
+  target_link_libraries(fusedep PRIVATE "$<LINK_LIBRARY:WHOLE_ARCHIVE,fusedep_learn>")
   target_compile_definitions(fusedep PRIVATE FUSEDEP_HAS_LEARN=1)
 endif()
 
@@ -152,6 +154,13 @@ if(FUSEDEP_TESTS)
     add_dependencies(${name} fusedep)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
   endforeach()
+endif()
+
+if(FUSEDEP_TESTS)
+  # The include rules of the layers (docs/architecture.md).
+  add_test(NAME layer_includes
+           COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR}/src -P
+                   ${CMAKE_SOURCE_DIR}/tests/layer_includes.cmake)
 endif()
 
 if(FUSEDEP_BENCH)

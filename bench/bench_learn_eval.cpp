@@ -13,6 +13,7 @@
 #include "color/gamut.h"
 #include "color/materials.h"
 #include "control/controller.h"
+#include "control/image_job.h"
 #include "control/optimal.h"
 #include "eval/metrics.h"
 #include "image/image.h"
@@ -38,13 +39,7 @@ Prepared Prepare(const GamutMap& gamut, const Image& image) {
   return p;
 }
 
-void FillJob(Prepared& p, const KubelkaMunk& km) {
-  p.job.path = &p.path;
-  p.job.km = &km;
-  p.job.target_lab = p.path.ToPathOrder(p.mapped.lab, 3);
-  p.job.inverse.materials = km.materials();
-  p.job.inverse.w = p.path.ToPathOrder(p.mapped.mixtures.w, km.materials());
-}
+void FillJob(Prepared& p, const KubelkaMunk& km) { p.job = ImageJob(p.path, p.mapped, km, {}); }
 
 }  // namespace
 
@@ -73,7 +68,6 @@ int main(int argc, char** argv) {
     const GamutMap gamut = GamutMap::LoadOrBuild(materials, GamutOptions{}, DefaultCacheDir());
     const learn::Policy policy = learn::LoadPolicy(
         policy_file.empty() ? learn::DefaultPolicyPath() : std::filesystem::path(policy_file));
-    RegisterOptimalController();
     NozzleParams nozzle;  // the paper's nozzle: xi 0.6, delay 5
     struct Entry {
       std::string name;
@@ -104,9 +98,9 @@ int main(int argc, char** argv) {
         } else if (names[c] == "shift") {
           u = PlainShift(p.job.inverse, nozzle);
         } else if (names[c] == "optimal-h15") {
-          OptimalOptions o;
-          o.horizon = 15;
-          u = MakeOptimalController({}, o)->Plan(p.job);
+          ControllerOptions o;
+          o.optimal.horizon = 15;
+          u = MakeOptimalController(o)->Plan(p.job);
         } else {
           u = MakeController(names[c])->Plan(p.job);
         }

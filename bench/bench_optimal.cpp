@@ -31,6 +31,7 @@
 #include "color/kubelka_munk.h"
 #include "color/materials.h"
 #include "control/controller.h"
+#include "control/image_job.h"
 #include "control/optimal.h"
 #include "eval/metrics.h"
 #include "image/image.h"
@@ -106,11 +107,7 @@ Print& GetPrint(int which) {
     const Image img = which == 0 ? PhotoImage() : MosaicImage();
     p.mapped = DefaultGamut().Map(img, 2);
     p.path = Path::Serpentine(img.width, img.height);
-    p.job.path = &p.path;
-    p.job.km = &DefaultKm();
-    p.job.target_lab = p.path.ToPathOrder(p.mapped.lab, 3);
-    p.job.inverse.materials = DefaultKm().materials();
-    p.job.inverse.w = p.path.ToPathOrder(p.mapped.mixtures.w, p.job.inverse.materials);
+    p.job = ImageJob(p.path, p.mapped, DefaultKm(), {});
     p.warm = MakeDelayController({})->Plan(p.job);
   }
   return *slot;

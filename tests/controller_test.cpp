@@ -149,13 +149,21 @@ TEST(ControllerOptions, JsonRoundTripDefaultsAndErrors) {
   const ControllerOptions from_empty = ControllerOptionsFromJson(empty);
   EXPECT_EQ(ToJson(from_empty), ToJson(defaults));
 
-  const nlohmann::json j = {{"threads", 3}, {"policy", "p.pt"}, {"delay", {{"feedback", 0.25}}}};
+  nlohmann::json j = {{"threads", 3},
+                      {"policy", "p.pt"},
+                      {"delay", {{"feedback", 0.25}}},
+                      {"optimal", {{"iterations", 9}, {"solver", "spg"}}}};
   const ControllerOptions o = ControllerOptionsFromJson(j);
   EXPECT_EQ(o.threads, 3);
   EXPECT_EQ(o.policy, "p.pt");
   EXPECT_EQ(o.delay.feedback, 0.25);
+  EXPECT_EQ(o.optimal.iterations, 9);  // the optimal branch of the one tree
+  EXPECT_EQ(o.optimal.solver, OptimalSolver::kSpg);
+  j["optimal"] = ToJson(o.optimal);  // every key written, the rest at their defaults
   EXPECT_EQ(ToJson(o), j);
   EXPECT_EQ(ToJson(ControllerOptionsFromJson(ToJson(o))), j);
+  EXPECT_THROW(ControllerOptionsFromJson({{"optimal", {{"iteration", 9}}}}), Error);  // typo
+  EXPECT_THROW(ControllerOptionsFromJson({{"optimal", {{"tolerance", -1}}}}), Error);
 
   EXPECT_THROW(ControllerOptionsFromJson({{"thread", 1}}), Error);  // typo
   EXPECT_THROW(ControllerOptionsFromJson({{"delay", {{"feedbak", 1}}}}), Error);
@@ -171,9 +179,14 @@ TEST(ControllerOptions, JsonRoundTripDefaultsAndErrors) {
 
 TEST_F(ControllerTest, PlanRejectsIncompleteJobsAndBrokenOutput) {
   auto s = Sample("coffee", 24);
-  Job no_path = s->job;
-  no_path.path = nullptr;
-  EXPECT_THROW(MakeController("naive")->Plan(no_path), Error);
+  Job short_weight = s->job;
+  short_weight.weight.pop_back();
+  EXPECT_THROW(MakeController("naive")->Plan(short_weight), Error);
+  for (const float bad : {-1.0f, NAN, INFINITY}) {
+    Job bad_weight = s->job;
+    bad_weight.weight[3] = bad;
+    EXPECT_THROW(MakeController("delay")->Plan(bad_weight), Error) << bad;
+  }
   Job no_km = s->job;
   no_km.km = nullptr;
   EXPECT_THROW(MakeController("naive")->Plan(no_km), Error);
@@ -203,13 +216,13 @@ TEST_F(ControllerTest, PlanRejectsIncompleteJobsAndBrokenOutput) {
 }
 
 TEST_F(ControllerTest, EveryControllerReturnsTRowsOnTheSimplex) {
-  // Every library planner, optimal included (the command line registers it; "learned" lives in
-  // the command line and is checked by cli_regression_test).
+  // Every library planner whose plan is a command sequence, optimal included ("learned" registers
+  // itself from the learning layer and is checked by cli_regression_test; the sublayer planners
+  // plan strata).
   auto registered = [](const std::string& name) {
     const std::vector<std::string> names = ControllerNames();
     return std::find(names.begin(), names.end(), name) != names.end();
   };
-  if (!registered("optimal")) RegisterOptimalController();
   for (const char* name : {"naive", "delay", "optimal"}) ASSERT_TRUE(registered(name)) << name;
   auto s = Sample("chelsea", 40);
   for (const NozzleParams& nozzle :
@@ -217,6 +230,7 @@ TEST_F(ControllerTest, EveryControllerReturnsTRowsOnTheSimplex) {
     s->job.nozzle = nozzle;
     for (const std::string& name : ControllerNames()) {
       if (name == "test-null") continue;  // the registry test's deliberately broken factory
+      if (name.rfind("sublayer", 0) == 0) continue;  // strata, not commands
       const Mixtures u = MakeController(name)->Plan(s->job);
       ASSERT_EQ(u.materials, 5) << name;
       ASSERT_EQ(static_cast<std::int64_t>(u.rows()), s->job.steps()) << name;
@@ -275,7 +289,6 @@ TEST_F(ControllerTest, DelayIsDeadbeatWhereTheTargetChangesSlowly) {
   const Path path = Path::Serpentine(60, 20);
   const std::size_t steps = static_cast<std::size_t>(path.steps());
   Job job;
-  job.path = &path;
   job.km = km_;
   job.nozzle.xi = 0.6;
   job.nozzle.delay = 5;
@@ -291,6 +304,7 @@ TEST_F(ControllerTest, DelayIsDeadbeatWhereTheTargetChangesSlowly) {
     w[4] = 0.25;
   }
   job.target_lab.resize(steps * 3);
+  job.weight.assign(steps, 1.0f);
   std::vector<float> srgb(steps * 3);
   MixtureColors(*km_, job.inverse.w, srgb, job.target_lab);
   const Mixtures u = MakeController("delay")->Plan(job);
@@ -324,6 +338,39 @@ TEST_F(ControllerTest, DelayBeatsNaiveAndThePlainShiftOnTheSamples) {
     EXPECT_GT(delay.ssim, shift.ssim) << name;
     EXPECT_LT(delay.de76, shift.de76) << name;
   }
+}
+
+// Naive and delay ignore the colour of steps of weight 0: such a step is planned as the next step
+// that counts, so the mix moves towards it while nothing is seen.
+TEST_F(ControllerTest, NaiveAndDelayPlanUncountedStepsAsTheNextCountedOne) {
+  auto s = Sample("coffee", 20);
+  Job filled;
+  EXPECT_FALSE(FillUncountedSteps(s->job, filled));  // every pixel of an image counts
+  Job job = s->job;
+  const std::int64_t steps = job.steps();
+  for (std::int64_t t = 0; t < steps; ++t)
+    if (t % 10 >= 6 || t >= steps - 3) job.weight[t] = 0.0f;  // runs of 4, and the last 3
+  ASSERT_TRUE(FillUncountedSteps(job, filled));
+  const Mixtures naive = MakeController("naive")->Plan(job);
+  std::int64_t last = steps - 1;  // the last step that counts
+  while (job.weight[last] == 0.0f) --last;
+  for (std::int64_t t = 0; t < steps; ++t) {
+    std::int64_t source = t;  // the step whose inverse naive issues at t
+    while (source < steps && job.weight[source] == 0.0f) ++source;
+    if (source == steps) source = last;  // past the last counted step: that step
+    for (int i = 0; i < 5; ++i)
+      ASSERT_EQ(naive.w[t * 5 + i], job.inverse.w[source * 5 + i]) << "step " << t;
+    for (int c = 0; c < 3; ++c)
+      ASSERT_EQ(filled.target_lab[t * 3 + c], job.target_lab[source * 3 + c]) << "step " << t;
+  }
+  // Delay plans the filled job; its commands change only where the weights do.
+  const Mixtures delay = MakeController("delay")->Plan(job);
+  EXPECT_EQ(delay.w, MakeController("delay")->Plan(filled).w);
+  EXPECT_NE(delay.w, MakeController("delay")->Plan(s->job).w);
+  // Nothing counts: any plan is as good, and the targets are kept.
+  Job none = s->job;
+  std::fill(none.weight.begin(), none.weight.end(), 0.0f);
+  EXPECT_EQ(MakeController("naive")->Plan(none).w, none.inverse.w);
 }
 
 }  // namespace

@@ -31,6 +31,13 @@ namespace fs = std::filesystem;
 // A bundled sample (or any image) as a print job, with the storage the job borrows.
 using Print = testing::MappedJob;
 
+// The optimal controller with these options (the rest of the tree at its defaults).
+std::unique_ptr<Controller> Optimal(const OptimalOptions& o) {
+  ControllerOptions options;
+  options.optimal = o;
+  return MakeOptimalController(options);
+}
+
 class OptimalTest : public testing::SmallGamutTest {
  protected:
   static std::unique_ptr<Print> MakePrint(const Image& image, const NozzleParams& nozzle = {}) {
@@ -110,15 +117,22 @@ TEST_F(OptimalTest, GradientMatchesCentralDifferences) {
   const int n = km_->materials();
   for (const NozzleParams& nozzle : {NozzleParams{}, NozzleParams{0.3, 0, {}},
                                      NozzleParams{0.85, 2, {0.0, 0.0, 0.5, 0.0, 0.5}}}) {
-    for (int trial = 0; trial < 3; ++trial) {
+    for (int trial = 0; trial < 6; ++trial) {
       const std::size_t steps = 24;
       const Mixtures u = RandomMixtures(rng, steps, n, 1.0);
       std::vector<double> lab(steps * 3);
       const Mixtures other = RandomMixtures(rng, steps, n, 0.3);
       km_->Lab(std::span<const double>(other.w), std::span<double>(lab));
       const std::vector<float> target(lab.begin(), lab.end());
+      // Trials 3 to 5 weight the steps unevenly: a run of zeros, the rest in [0.1, 3].
+      std::vector<float> weight;
+      if (trial >= 3) {
+        std::uniform_real_distribution<float> uniform(0.1f, 3.0f);
+        for (std::size_t t = 0; t < steps; ++t)
+          weight.push_back(t >= 6 && t < 11 ? 0.0f : uniform(rng));
+      }
       Mixtures grad;
-      TrajectoryObjective(*km_, nozzle, target, u, &grad);
+      TrajectoryObjective(*km_, nozzle, target, weight, u, &grad);
       ASSERT_EQ(grad.w.size(), u.w.size());
       double scale = 0.0;
       std::vector<double> fd(u.w.size());
@@ -127,8 +141,8 @@ TEST_F(OptimalTest, GradientMatchesCentralDifferences) {
         Mixtures up = u, down = u;
         up.w[i] += h;
         down.w[i] -= h;
-        fd[i] = (TrajectoryObjective(*km_, nozzle, target, up) -
-                 TrajectoryObjective(*km_, nozzle, target, down)) /
+        fd[i] = (TrajectoryObjective(*km_, nozzle, target, weight, up) -
+                 TrajectoryObjective(*km_, nozzle, target, weight, down)) /
                 (2 * h);
         scale = std::max(scale, std::abs(fd[i]));
       }
@@ -143,13 +157,121 @@ TEST_F(OptimalTest, GradientMatchesCentralDifferences) {
         }
         const double err = std::abs(grad.w[i] - fd[i]) / std::max(std::abs(fd[i]), 1e-3 * scale);
         EXPECT_LT(err, 1e-4) << "entry " << i << ": analytic " << grad.w[i] << ", differences "
-                             << fd[i] << " (xi " << nozzle.xi << ", delay " << nozzle.delay << ")";
+                             << fd[i] << " (xi " << nozzle.xi << ", delay " << nozzle.delay
+                             << ", trial " << trial << ")";
       }
     }
   }
 }
 
-// Both solvers: the recorded objective never rises, and the result stays on the simplex.
+// Weights of 1 are the unweighted objective bit for bit, in the objective, its gradient and the
+// solve; a weight scales its step's term exactly.
+TEST_F(OptimalTest, UnitWeightsAreTheUnweightedObjectiveBitForBit) {
+  const auto p = Sample("coffee", 24);
+  const Mixtures warm = PlainShift(p->job.inverse, p->job.nozzle);
+  const std::vector<float> ones(static_cast<std::size_t>(p->job.steps()), 1.0f);
+  Mixtures g_plain, g_ones;
+  const double j_plain =
+      TrajectoryObjective(*km_, p->job.nozzle, p->job.target_lab, warm, &g_plain);
+  const double j_ones =
+      TrajectoryObjective(*km_, p->job.nozzle, p->job.target_lab, ones, warm, &g_ones);
+  EXPECT_EQ(j_plain, j_ones);
+  EXPECT_EQ(g_plain.w, g_ones.w);
+  for (const OptimalSolver solver : {OptimalSolver::kGaussNewton, OptimalSolver::kSpg}) {
+    OptimalOptions o;
+    o.solver = solver;
+    o.iterations = 20;
+    EXPECT_EQ(OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, warm, o).w,
+              OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, ones, warm, o).w);
+  }
+  std::vector<float> twos(ones.size(), 2.0f);
+  EXPECT_DOUBLE_EQ(TrajectoryObjective(*km_, p->job.nozzle, p->job.target_lab, twos, warm),
+                   2.0 * j_plain);
+  std::vector<float> bad = ones;
+  bad[4] = -1.0f;
+  EXPECT_THROW(TrajectoryObjective(*km_, p->job.nozzle, p->job.target_lab, bad, warm), Error);
+  bad.pop_back();
+  EXPECT_THROW(OptimizeCommands(*km_, p->job.nozzle, p->job.target_lab, bad, warm, {}), Error);
+}
+
+// With weight 0 on a run of steps (a stretch of hidden extrusion), the optimum of the weighted
+// objective is lower, under that objective, than the optimum with uniform weights: the hidden
+// steps are free to change the mix ahead of the visible ones, and they do.
+TEST_F(OptimalTest, WeightZeroStepsAreFreeAndLowerTheWeightedObjective) {
+  for (const OptimalSolver solver : {OptimalSolver::kGaussNewton, OptimalSolver::kSpg}) {
+    SCOPED_TRACE(solver == OptimalSolver::kSpg ? "spg" : "gauss-newton");
+    auto p = Sample("chelsea", 32);
+    const std::int64_t steps = p->job.steps();
+    // Hide every other run of 12 steps.
+    std::vector<float> weight(static_cast<std::size_t>(steps), 1.0f);
+    for (std::int64_t t = 0; t < steps; ++t)
+      if ((t / 12) % 2 == 1) weight[static_cast<std::size_t>(t)] = 0.0f;
+    ControllerOptions options;
+    options.optimal.solver = solver;
+    options.optimal.tolerance = 1e-7;
+    options.optimal.iterations = solver == OptimalSolver::kSpg ? 2000 : 200;
+    const Mixtures uniform = MakeOptimalController(options)->Plan(p->job);
+    Job weighted = p->job;
+    weighted.weight = weight;
+    const Mixtures free = MakeOptimalController(options)->Plan(weighted);
+    ExpectOnSimplex(free, 1e-12);
+    const NozzleParams& nozzle = p->job.nozzle;
+    const double j_uniform = TrajectoryObjective(*km_, nozzle, p->job.target_lab, weight, uniform);
+    const double j_free = TrajectoryObjective(*km_, nozzle, p->job.target_lab, weight, free);
+    EXPECT_LT(j_free, j_uniform);
+    // The weighted optimum gives up colour at the hidden steps: their deposits are further from
+    // their targets than under the uniform optimum.
+    const double hidden_uniform =
+        TrajectoryObjective(*km_, nozzle, p->job.target_lab, uniform) - j_uniform;
+    const double hidden_free = TrajectoryObjective(*km_, nozzle, p->job.target_lab, free) - j_free;
+    EXPECT_GT(hidden_free, hidden_uniform);
+    // ... because the commands that reach them moved.
+    double moved = 0;
+    for (std::int64_t t = 0; t + nozzle.delay < steps; ++t)
+      if (weight[static_cast<std::size_t>(t + nozzle.delay)] == 0.0f)
+        for (int i = 0; i < 5; ++i)
+          moved = std::max(moved, std::abs(free.w[t * 5 + i] - uniform.w[t * 5 + i]));
+    EXPECT_GT(moved, 0.05);
+  }
+}
+
+// Stripes of two colours along the path, each change preceded by a hidden run: the weighted
+// optimum switches the mix during the hidden steps, so the visible ones lose most of their error.
+TEST_F(OptimalTest, HiddenStepsBeforeEachColourChangeAbsorbTheTransition) {
+  const std::size_t steps = 240;
+  const double a[5] = {0.7, 0.1, 0.1, 0.05, 0.05}, b[5] = {0.05, 0.05, 0.1, 0.1, 0.7};
+  Job job;
+  job.km = km_;
+  job.nozzle.default_mixture.assign(a, a + 5);  // the chamber starts at the first colour
+  job.inverse = Mixtures(steps, 5);
+  job.weight.assign(steps, 1.0f);
+  for (std::size_t t = 0; t < steps; ++t) {
+    const double* w = (t / 20) % 2 == 0 ? a : b;
+    std::copy(w, w + 5, job.inverse.row(t).begin());
+    if (t % 20 >= 12) job.weight[t] = 0.0f;  // the 8 steps before each change are not seen
+  }
+  std::vector<double> lab(steps * 3);
+  km_->Lab(std::span<const double>(job.inverse.w), std::span<double>(lab));
+  job.target_lab.assign(lab.begin(), lab.end());
+  ControllerOptions options;
+  options.optimal.tolerance = 1e-8;
+  Job uniform_job = job;
+  std::fill(uniform_job.weight.begin(), uniform_job.weight.end(), 1.0f);
+  const Mixtures uniform = MakeOptimalController(options)->Plan(uniform_job);
+  const Mixtures free = MakeOptimalController(options)->Plan(job);
+  const double j_uniform =
+      TrajectoryObjective(*km_, job.nozzle, job.target_lab, job.weight, uniform);
+  const double j_free = TrajectoryObjective(*km_, job.nozzle, job.target_lab, job.weight, free);
+  EXPECT_LT(j_free, 0.2 * j_uniform) << j_free << " vs " << j_uniform;
+  // Delay, planning the hidden steps as the next visible one, also gains from them.
+  const double j_delay = TrajectoryObjective(*km_, job.nozzle, job.target_lab, job.weight,
+                                             MakeDelayController({})->Plan(job));
+  const double j_delay_uniform = TrajectoryObjective(*km_, job.nozzle, job.target_lab, job.weight,
+                                                     MakeDelayController({})->Plan(uniform_job));
+  EXPECT_LT(j_delay, j_delay_uniform);
+  EXPECT_LE(j_free, j_delay);
+}
+
 TEST_F(OptimalTest, ObjectiveNeverIncreasesAndResultStaysOnSimplex) {
   const auto p = Sample("astronaut", 48);
   const Mixtures warm = PlainShift(p->job.inverse, p->job.nozzle);
@@ -234,13 +356,13 @@ TEST_F(OptimalTest, BeatsDelayOnSamplesAndFullBeatsHorizon) {
     const Mixtures delay = MakeDelayController({})->Plan(p->job);
     OptimalOptions converged;  // the full optimum, solved to a tight tolerance
     converged.tolerance = 1e-9;
-    const Mixtures full = MakeOptimalController({}, converged)->Plan(p->job);
+    const Mixtures full = Optimal(converged)->Plan(p->job);
     OptimalOptions h15;
     h15.horizon = 15;
-    const Mixtures rh15 = MakeOptimalController({}, h15)->Plan(p->job);
+    const Mixtures rh15 = Optimal(h15)->Plan(p->job);
     OptimalOptions h8 = h15;
     h8.horizon = 8;
-    const Mixtures rh8 = MakeOptimalController({}, h8)->Plan(p->job);
+    const Mixtures rh8 = Optimal(h8)->Plan(p->job);
 
     const Scores sd = Score(*p, delay), so = Score(*p, full);
     EXPECT_GT(so.psnr, sd.psnr);
@@ -317,11 +439,10 @@ TEST_F(OptimalTest, ControllerReportsProgressAndRegisters) {
   std::vector<std::string> notes;
   OptimalOptions o;
   o.chunk_steps = 128;
-  const Mixtures u =
-      MakeOptimalController({}, o)->Plan(p->job, [&](double f, const std::string& note) {
-        fractions.push_back(f);
-        notes.push_back(note);
-      });
+  const Mixtures u = Optimal(o)->Plan(p->job, [&](double f, const std::string& note) {
+    fractions.push_back(f);
+    notes.push_back(note);
+  });
   ExpectOnSimplex(u, 1e-12);
   ASSERT_GE(fractions.size(), 3u);
   EXPECT_TRUE(std::is_sorted(fractions.begin(), fractions.end()));
@@ -329,9 +450,18 @@ TEST_F(OptimalTest, ControllerReportsProgressAndRegisters) {
   EXPECT_NE(notes.front().find("J "), std::string::npos) << notes.front();
   EXPECT_EQ(MakeOptimalController({})->name(), "optimal");
 
-  RegisterOptimalController(o);
-  EXPECT_EQ(MakeController("optimal")->name(), "optimal");
-  EXPECT_THROW(RegisterOptimalController(o), Error);  // once per process
+  // A built-in of the registry, made with the options tree's "optimal" branch, which it records
+  // in metrics.json as given.
+  ControllerOptions tree;
+  tree.optimal = o;
+  const std::unique_ptr<Planner> made = MakePlanner("optimal", tree);
+  EXPECT_EQ(made->name(), "optimal");
+  nlohmann::json metrics;
+  made->Describe(metrics);
+  EXPECT_EQ(metrics["optimal"], ToJson(o));
+  EXPECT_THROW(RegisterController(
+                   "optimal", [](const ControllerOptions& c) { return MakeOptimalController(c); }),
+               Error);  // the name is taken
 }
 
 // Other material counts run other kernel instantiations: gradient and solve on CMY and CMYK.

@@ -5,7 +5,6 @@
 
 #include <charconv>
 
-#include "cli/progress.h"
 #include "util/error.h"
 
 namespace fusedep::cli {
@@ -59,52 +58,45 @@ void AddNozzleOptions(CLI::App* cmd, NozzleParams& nozzle) {
       ->delimiter(',');
 }
 
-void CheckNozzle(const NozzleParams& nozzle, const Materials& materials) {
-  try {
-    Validate(nozzle, materials.size());
-  } catch (const Error& e) {
-    throw Error(fmt::format("nozzle options: {}", e.what()));
-  }
-}
-
 int ApplyThreads(int threads) {
   const int n = threads > 0 ? threads : omp_get_num_procs();
   omp_set_num_threads(n);
   return n;
 }
 
-Materials LoadMaterialsOption(const CommonOptions& o) {
-  return LoadMaterials(o.materials.empty() ? DefaultMaterialsPath()
-                                           : std::filesystem::path(o.materials));
+TerminalReport::TerminalReport() : started_(std::chrono::steady_clock::now()) {}
+
+run::Callbacks TerminalReport::callbacks() {
+  run::Callbacks c;
+  c.progress = [this](const run::ProgressEvent& e) { Progress(e); };
+  c.message = [](const std::string& line) { fmt::print(stderr, "{}\n", line); };
+  c.warning = [](const std::string& line) { fmt::print(stderr, "warning: {}\n", line); };
+  return c;
 }
 
-GamutMap LoadGamut(const Materials& materials, const CommonOptions& o) {
-  GamutOptions options;
-  options.grid = o.lut_grid;
-  const std::filesystem::path dir =
-      o.cache_dir.empty() ? DefaultCacheDir() : std::filesystem::path(o.cache_dir);
-  std::unique_ptr<ProgressBar> bar;
-  const double nodes = static_cast<double>(options.grid) * options.grid * options.grid;
-  auto progress = [&](double fraction) {
-    if (!bar) {
-      fmt::print(stderr, "Building the gamut table for {} (once per materials file)\n",
-                 materials.source);
-      bar = std::make_unique<ProgressBar>("gamut table", nodes, "nodes");
+void TerminalReport::Progress(const run::ProgressEvent& e) {
+  auto it = bars_.find(e.task);
+  if (e.finished) {
+    if (it != bars_.end()) {
+      it->second->Finish();
+      bars_.erase(it);
     }
-    bar->Update(fraction * nodes);
-  };
-  GamutCacheInfo info;
-  GamutMap map = GamutMap::LoadOrBuild(materials, options, dir, progress, &info);
-  if (bar) bar->Finish();
-  if (info.status == GamutCacheInfo::Status::kRebuiltInvalid)
-    fmt::print(stderr, "warning: ignored an invalid gamut table cache ({}); rebuilt it\n",
-               info.note);
-  else if (!info.note.empty())
-    fmt::print(stderr, "warning: {}\n", info.note);
-  return map;
+    return;
+  }
+  if (it == bars_.end()) {
+    // A bar for a planner only when it takes a while (reported after the first half second).
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+    if (e.task == "plan" && elapsed < 0.5) return;
+    it = bars_.emplace(e.task, std::make_unique<ProgressBar>(e.label, e.total, e.unit)).first;
+  }
+  it->second->Update(e.done, e.note);
 }
 
-std::filesystem::path DefaultPrinterPath() { return DataFile("printers/mixing-5.json"); }
+GamutMap LoadGamut(const Materials& materials, const CommonOptions& options) {
+  TerminalReport report;
+  return run::LoadGamut(materials, options, report.callbacks());
+}
 
 void AddControllerOptions(CLI::App* cmd, ControllerOptions& o) {
   cmd->add_option("--policy", o.policy,
@@ -114,7 +106,7 @@ void AddControllerOptions(CLI::App* cmd, ControllerOptions& o) {
                   "delay controller: weight of its closed-loop correction in [0, 1] (0: the "
                   "plain shift by the delay)")
       ->capture_default_str();
-  OptimalOptions& opt = CliOptimalOptions();
+  OptimalOptions& opt = o.optimal;
   cmd->add_option("--horizon", opt.horizon,
                   "optimal controller: receding horizon in pixels (15 sees what the learned "
                   "policy sees; 0: the whole path, the full optimum)")
@@ -141,23 +133,6 @@ void AddControllerOptions(CLI::App* cmd, ControllerOptions& o) {
         }
       },
       "optimal controller: gauss-newton (default) or spg (docs/optimal.md)");
-}
-
-OptimalOptions& CliOptimalOptions() {
-  static OptimalOptions options;
-  return options;
-}
-
-void RegisterCliControllers() {
-  RegisterController("optimal", [](const ControllerOptions& o) {
-    return MakeOptimalController(o, CliOptimalOptions());
-  });
-}
-
-Image LoadTargetImage(const std::string& path, int width) {
-  Image img = LoadImage(path);
-  if (width > 0) img = ResizeToWidth(img, width);
-  return img;
 }
 
 }  // namespace fusedep::cli

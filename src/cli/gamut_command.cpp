@@ -7,6 +7,7 @@
 
 #include "cli/common.h"
 #include "color/delta_e.h"
+#include "print/simulate.h"
 #include "util/error.h"
 #include "util/files.h"
 

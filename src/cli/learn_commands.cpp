@@ -1,50 +1,17 @@
-// The learning commands: `fusedep train` and the "learned" controller (a trained PPO policy run
-// along the path). Built only with the learning layer (FUSEDEP_HAS_LEARN).
+// The learning command `fusedep train` (the "learned" planner registers itself from
+// learn/learned_planner.cpp). Built only with the learning layer (FUSEDEP_HAS_LEARN).
 #ifdef FUSEDEP_HAS_LEARN
 #include <fmt/format.h>
 
-#include <cmath>
-
 #include "cli/common.h"
 #include "cli/progress.h"
-#include "learn/policy.h"
 #include "learn/train.h"
 #include "util/error.h"
+#include "util/files.h"
 
 namespace fusedep::cli {
 
 namespace {
-
-// The "learned" controller: the policy (ControllerOptions::policy, else the bundled default)
-// produces every command of the path; the policy checks that it suits the materials and nozzle.
-class LearnedController : public Controller {
- public:
-  explicit LearnedController(const ControllerOptions& options)
-      : policy_(learn::LoadPolicy(options.policy.empty() ? learn::DefaultPolicyPath()
-                                                         : std::filesystem::path(options.policy))),
-        threads_(options.threads) {}
-  std::string name() const override { return "learned"; }
-
- protected:
-  Mixtures DoPlan(const Job& job, const ControllerProgressFn& progress) override {
-    policy_.CheckCompatible(job.materials(), job.nozzle);
-    if (std::abs(policy_.info().xi - job.nozzle.xi) > 1e-9)
-      fmt::print(stderr,
-                 "warning: the policy was trained for xi {} and the nozzle has xi {}: it will run, "
-                 "but it is tuned for the other nozzle (--controller delay or optimal adapt)\n",
-                 policy_.info().xi, job.nozzle.xi);
-    learn::PolicyRunOptions run;
-    run.threads = threads_;
-    if (progress) progress(0.0, "");
-    Mixtures u = policy_.Commands(job.target_lab, job.inverse, *job.km, job.nozzle, run);
-    if (progress) progress(1.0, "");
-    return u;
-  }
-
- private:
-  learn::Policy policy_;
-  int threads_;
-};
 
 struct TrainArgs {
   std::string config, output;
@@ -101,12 +68,6 @@ void RunTrain(const TrainArgs& a) {
 }
 
 }  // namespace
-
-void RegisterLearnedController() {
-  RegisterController("learned", [](const ControllerOptions& options) {
-    return std::unique_ptr<Controller>(new LearnedController(options));
-  });
-}
 
 void RegisterTrainCommand(CLI::App& app) {
   auto args = std::make_shared<TrainArgs>();

@@ -44,10 +44,8 @@ int main(int argc, char** argv) {
   fusedep::cli::RegisterSimulateCommand(app);
   fusedep::cli::RegisterPrintCommand(app);
   fusedep::cli::RegisterEvalCommand(app);
-  fusedep::cli::RegisterCliControllers();
 #ifdef FUSEDEP_HAS_LEARN
   fusedep::cli::RegisterTrainCommand(app);
-  fusedep::cli::RegisterLearnedController();
 #endif
   try {
     app.parse(argc, argv);

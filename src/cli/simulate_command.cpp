@@ -5,6 +5,8 @@
 #include <optional>
 
 #include "cli/common.h"
+#include "color/superposition.h"
+#include "print/bead_appearance.h"
 #include "print/feedrates.h"
 #include "print/printer.h"
 #include "print/simulate.h"

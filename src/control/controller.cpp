@@ -1,4 +1,4 @@
-// The controller contract (job and command checks), options <-> JSON, and the name registry.
+// The planner contract (job and command checks), the options tree <-> JSON, and the registry.
 #include "control/controller.h"
 
 #include <fmt/format.h>
@@ -10,6 +10,8 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 
+#include "control/optimal.h"
+#include "control/sublayer_planner.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -17,26 +19,34 @@ namespace {
 
 struct BuiltIn {
   const char* name;
-  std::unique_ptr<Controller> (*make)(const ControllerOptions&);
+  std::unique_ptr<Planner> (*make)(const ControllerOptions&);
 };
 
-// The controllers compiled into this layer. Others register at run time.
+template <std::unique_ptr<Controller> (*Make)(const ControllerOptions&)>
+std::unique_ptr<Planner> AsPlanner(const ControllerOptions& options) {
+  return Make(options);
+}
+
+// The planners compiled into this layer. Others register at run time.
 constexpr BuiltIn kBuiltIns[] = {
-    {"delay", &MakeDelayController},
-    {"naive", &MakeNaiveController},
+    {"delay", &AsPlanner<&MakeDelayController>},
+    {"naive", &AsPlanner<&MakeNaiveController>},
+    {"optimal", &AsPlanner<&MakeOptimalController>},
+    {"sublayer", &MakeSublayerPlanner},
+    {"sublayer-superposed", &MakeSuperposedSublayerPlanner},
 };
 
-// Names DESIGN.md promises that live in other files or layers: an unregistered one gets a
-// message saying so rather than "unknown".
-constexpr const char* kPlanned[] = {"learned", "optimal", "sublayer"};
+// Names DESIGN.md promises that live in layers a build may leave out (learn needs LibTorch): an
+// unregistered one gets a message saying so rather than "unknown".
+constexpr const char* kPlanned[] = {"learned"};
 
 std::mutex& RegistryMutex() {
   static std::mutex mutex;
   return mutex;
 }
 
-std::map<std::string, ControllerFactory>& Registry() {
-  static std::map<std::string, ControllerFactory> registry;
+std::map<std::string, PlannerFactory>& Registry() {
+  static std::map<std::string, PlannerFactory> registry;
   return registry;
 }
 
@@ -70,21 +80,49 @@ void RejectUnknownKeys(const nlohmann::json& json, const std::vector<std::string
 }  // namespace
 
 void Validate(const Job& job) {
-  if (!job.path) throw Error("controller job: no path");
-  if (!job.km) throw Error("controller job: no Kubelka-Munk model");
-  const std::int64_t steps = job.path->steps();
+  if (!job.km) throw Error("planner job: no Kubelka-Munk model");
+  if (job.target_lab.size() % 3 != 0)
+    throw Error(fmt::format("planner job: {} target Lab values is not a multiple of 3",
+                            job.target_lab.size()));
+  const std::int64_t steps = job.steps();
   const int n = job.km->materials();
   Validate(job.nozzle, n);
-  if (static_cast<std::int64_t>(job.target_lab.size()) != steps * 3)
-    throw Error(fmt::format("controller job: {} target Lab values for a path of {} steps (need {})",
-                            job.target_lab.size(), steps, steps * 3));
+  if (static_cast<std::int64_t>(job.weight.size()) != steps)
+    throw Error(fmt::format("planner job: {} weights for {} steps", job.weight.size(), steps));
+  for (std::size_t t = 0; t < job.weight.size(); ++t)
+    if (!std::isfinite(job.weight[t]) || job.weight[t] < 0.0f)
+      throw Error(fmt::format("planner job: step {} has weight {}, not a finite value >= 0", t,
+                              job.weight[t]));
   if (job.inverse.materials != n)
-    throw Error(fmt::format("controller job: inverse mixtures have {} materials, the model {}",
+    throw Error(fmt::format("planner job: inverse mixtures have {} materials, the model {}",
                             job.inverse.materials, n));
   if (static_cast<std::int64_t>(job.inverse.rows()) != steps ||
       job.inverse.w.size() != job.inverse.rows() * static_cast<std::size_t>(n))
-    throw Error(fmt::format("controller job: {} inverse mixture values for {} steps of {}",
+    throw Error(fmt::format("planner job: {} inverse mixture values for {} steps of {}",
                             job.inverse.w.size(), steps, n));
+}
+
+bool FillUncountedSteps(const Job& job, Job& out) {
+  const std::int64_t steps = job.steps();
+  if (std::find(job.weight.begin(), job.weight.end(), 0.0f) == job.weight.end()) return false;
+  out = job;
+  const int n = job.materials();
+  std::int64_t source = -1;  // the next step that counts, scanning backwards
+  for (std::int64_t t = steps - 1; t >= 0; --t)
+    if (job.weight[t] > 0.0f) {
+      source = t;
+      break;
+    }
+  if (source < 0) return true;  // nothing counts: any plan is as good, keep the targets
+  for (std::int64_t t = steps - 1; t >= 0; --t) {
+    if (job.weight[t] > 0.0f) {
+      source = t;
+      continue;
+    }
+    std::copy_n(&job.target_lab[source * 3], 3, &out.target_lab[t * 3]);
+    std::copy_n(&job.inverse.w[source * n], n, &out.inverse.w[t * n]);
+  }
+  return true;
 }
 
 void ValidateCommands(const Job& job, const Mixtures& u, double tolerance) {
@@ -115,19 +153,28 @@ Mixtures Controller::Plan(const Job& job, const ControllerProgressFn& progress) 
   return u;
 }
 
+PrintPlan Controller::PlanPrint(const PlanInput& input) {
+  if (!input.job) throw Error(fmt::format("planner '{}': no job", name()));
+  PrintPlan plan;
+  plan.commands = Plan(*input.job, input.progress);
+  plan.warnings = Warnings(*input.job);
+  return plan;
+}
+
 void Validate(const ControllerOptions& options) {
   if (options.threads < 0)
     throw Error(fmt::format("controller option threads must be >= 0, got {}", options.threads));
   const double beta = options.delay.feedback;
   if (!(beta >= 0.0 && beta <= 1.0))
     throw Error(fmt::format("controller option delay.feedback must be in [0, 1], got {}", beta));
+  Validate(options.optimal);
 }
 
 ControllerOptions ControllerOptionsFromJson(const nlohmann::json& json) {
   if (!json.is_object())
     throw Error(
         fmt::format("controller options: expected a JSON object, got {}", json.type_name()));
-  RejectUnknownKeys(json, {"threads", "policy", "delay"}, "");
+  RejectUnknownKeys(json, {"threads", "policy", "delay", "optimal"}, "");
   ControllerOptions o;
   ReadField(json, "threads", "", o.threads);
   ReadField(json, "policy", "", o.policy);
@@ -138,39 +185,49 @@ ControllerOptions ControllerOptionsFromJson(const nlohmann::json& json) {
     RejectUnknownKeys(*it, {"feedback"}, "delay.");
     ReadField(*it, "feedback", "delay.", o.delay.feedback);
   }
+  if (const auto it = json.find("optimal"); it != json.end())
+    o.optimal = OptimalOptionsFromJson(*it);
   Validate(o);
   return o;
 }
 
 nlohmann::json ToJson(const ControllerOptions& o) {
-  return {
-      {"threads", o.threads}, {"policy", o.policy}, {"delay", {{"feedback", o.delay.feedback}}}};
+  return {{"threads", o.threads},
+          {"policy", o.policy},
+          {"delay", {{"feedback", o.delay.feedback}}},
+          {"optimal", ToJson(o.optimal)}};
 }
 
-std::unique_ptr<Controller> MakeController(const std::string& name,
-                                           const ControllerOptions& options) {
+std::unique_ptr<Planner> MakePlanner(const std::string& name, const ControllerOptions& options) {
   Validate(options);
   if (const BuiltIn* b = FindBuiltIn(name)) return b->make(options);
-  ControllerFactory factory;
+  PlannerFactory factory;
   {
     std::lock_guard<std::mutex> lock(RegistryMutex());
     const auto it = Registry().find(name);
     if (it != Registry().end()) factory = it->second;
   }
   if (factory) {
-    std::unique_ptr<Controller> c = factory(options);
-    if (!c) throw Error(fmt::format("controller '{}': its factory returned nothing", name));
-    return c;
+    std::unique_ptr<Planner> p = factory(options);
+    if (!p) throw Error(fmt::format("planner '{}': its factory returned nothing", name));
+    return p;
   }
-  const std::vector<std::string> names = ControllerNames();
-  for (const char* planned : kPlanned)
-    if (name == planned)
-      throw Error(fmt::format("controller '{}' is not available in this build (valid: {})", name,
-                              fmt::join(names, ", ")));
+  const std::vector<std::string> names = PlannerNames();
+  if (IsKnownPlanner(name))
+    throw Error(fmt::format("controller '{}' is not available in this build (valid: {})", name,
+                            fmt::join(names, ", ")));
   throw Error(fmt::format("unknown controller '{}' (valid: {})", name, fmt::join(names, ", ")));
 }
 
-std::vector<std::string> ControllerNames() {
+std::unique_ptr<Controller> MakeController(const std::string& name,
+                                           const ControllerOptions& options) {
+  std::unique_ptr<Planner> p = MakePlanner(name, options);
+  if (!dynamic_cast<Controller*>(p.get()))
+    throw Error(fmt::format("planner '{}' does not plan a command sequence", name));
+  return std::unique_ptr<Controller>(static_cast<Controller*>(p.release()));
+}
+
+std::vector<std::string> PlannerNames() {
   std::vector<std::string> names;
   for (const BuiltIn& b : kBuiltIns) names.emplace_back(b.name);
   {
@@ -181,14 +238,30 @@ std::vector<std::string> ControllerNames() {
   return names;
 }
 
-void RegisterController(const std::string& name, ControllerFactory factory) {
-  if (name.empty()) throw Error("register controller: empty name");
-  if (!factory) throw Error(fmt::format("register controller '{}': empty factory", name));
+std::vector<std::string> ControllerNames() { return PlannerNames(); }
+
+bool IsKnownPlanner(const std::string& name) {
+  for (const char* planned : kPlanned)
+    if (name == planned) return true;
+  const std::vector<std::string> names = PlannerNames();
+  return std::find(names.begin(), names.end(), name) != names.end();
+}
+
+void RegisterPlanner(const std::string& name, PlannerFactory factory) {
+  if (name.empty()) throw Error("register planner: empty name");
+  if (!factory) throw Error(fmt::format("register planner '{}': empty factory", name));
   if (FindBuiltIn(name))
-    throw Error(fmt::format("register controller '{}': the name is a built-in controller", name));
+    throw Error(fmt::format("register planner '{}': the name is a built-in planner", name));
   std::lock_guard<std::mutex> lock(RegistryMutex());
   if (!Registry().emplace(name, std::move(factory)).second)
-    throw Error(fmt::format("register controller '{}': already registered", name));
+    throw Error(fmt::format("register planner '{}': already registered", name));
+}
+
+void RegisterController(const std::string& name, ControllerFactory factory) {
+  if (!factory) throw Error(fmt::format("register controller '{}': empty factory", name));
+  RegisterPlanner(name, [factory = std::move(factory)](const ControllerOptions& options) {
+    return std::unique_ptr<Planner>(factory(options));
+  });
 }
 
 }  // namespace fusedep

@@ -124,7 +124,9 @@ double DepositError(const KubelkaMunk& km, const double* p, const double* u, int
 // Entries above -kFeasible count as on the simplex (clamped to 0): rounding, not clipping.
 constexpr double kFeasible = 1e-12;
 
-Mixtures DelayController::DoPlan(const Job& job, const ControllerProgressFn& progress) {
+Mixtures DelayController::DoPlan(const Job& given, const ControllerProgressFn& progress) {
+  Job filled;  // steps of weight 0 planned as the next step that counts
+  const Job& job = FillUncountedSteps(given, filled) ? filled : given;
   const int n = job.materials();
   const std::int64_t steps = job.steps();
   const std::int64_t delay = job.nozzle.delay;

@@ -1,5 +1,6 @@
 // The naive controller (the paper's baseline, section VI.C): each pixel's inverse mixture, fed
-// at the step the pixel is deposited, as if mixing in the nozzle were instantaneous.
+// at the step the pixel is deposited, as if mixing in the nozzle were instantaneous. A step of
+// weight 0 gets the inverse of the next step that counts (FillUncountedSteps).
 #include <memory>
 
 #include "control/controller.h"
@@ -13,7 +14,8 @@ class NaiveController : public Controller {
 
  protected:
   Mixtures DoPlan(const Job& job, const ControllerProgressFn& progress) override {
-    Mixtures u = job.inverse;  // u_t = inverse(target_t)
+    Job filled;
+    Mixtures u = FillUncountedSteps(job, filled) ? filled.inverse : job.inverse;  // u_t = inverse_t
     if (progress) progress(1.0, "");
     return u;
   }

@@ -97,33 +97,38 @@ inline void LabFAndSlope(double t, double& f, double& slope) {
   slope = cubic ? y2 * (1.0 / 3.0) : lin;
 }
 
-// Copies `len` <= L pixels of mixtures m (len x N) and targets y (len x 3) into lanes (one row
-// per material or channel); padding lanes repeat the first pixel, so every block runs the same
-// fixed-length loop.
+// Copies `len` <= L pixels of mixtures m (len x N), targets y (len x 3) and weights q (len
+// values; null: every weight 1) into lanes (one row per material or channel); padding lanes repeat
+// the first pixel, so every block runs the same fixed-length loop.
 template <int N, int L>
-void LoadLanes(const double* __restrict m, const float* __restrict y, int len, double (&w)[N][L],
-               double (&yt)[3][L]) {
+void LoadLanes(const double* __restrict m, const float* __restrict y, const float* __restrict q,
+               int len, double (&w)[N][L], double (&yt)[3][L], double (&wt)[L]) {
   for (int p = 0; p < len; ++p) {
     for (int i = 0; i < N; ++i) w[i][p] = m[p * N + i];
     for (int c = 0; c < 3; ++c) yt[c][p] = static_cast<double>(y[p * 3 + c]);
+    wt[p] = q ? static_cast<double>(q[p]) : 1.0;
   }
   for (int p = len; p < L; ++p) {
     for (int i = 0; i < N; ++i) w[i][p] = w[i][0];
     for (int c = 0; c < 3; ++c) yt[c][p] = yt[c][0];
+    wt[p] = wt[0];
   }
 }
 
-// Sum over `len` <= kBlock pixels of |Lab(KM(m_p)) - y_p|^2 (m: len x N mixtures, y: len x 3
-// CIELAB), and with kGradient its gradient with respect to m into gm (len x N). Reverse mode:
+// Sum over `len` <= kBlock pixels of q_p |Lab(KM(m_p)) - y_p|^2 (m: len x N mixtures, y: len x 3
+// CIELAB, q: len weights or null for all 1), and with kGradient its gradient with respect to m
+// into gm (len x N). A weight of 1 multiplies exactly, so unweighted results are bit for bit
+// those of the unweighted sum. Reverse mode:
 // e = Lab - y, through CIELAB's f, the XYZ matrix, R(a) = 1 / (1 + a + sqrt(a^2 + 2a)) with
 // dR/da = -R / sqrt(a^2 + 2a), and a = K / S with da/dw_i = (K_i - a S_i) / S.
 template <int N, bool kGradient, int L>
 double ColorLanes(const Model& mo, const double* __restrict m, const float* __restrict y,
-                  double* __restrict gm, int len) {
+                  const float* __restrict q, double* __restrict gm, int len) {
   alignas(64) double w[N][L];
   alignas(64) double g[N][L];
   alignas(64) double yt[3][L];
-  LoadLanes<N, L>(m, y, len, w, yt);
+  alignas(64) double wt[L];
+  LoadLanes<N, L>(m, y, q, len, w, yt, wt);
   double sum = 0.0;
 #pragma omp simd reduction(+ : sum)
   for (int p = 0; p < L; ++p) {
@@ -152,12 +157,13 @@ double ColorLanes(const Model& mo, const double* __restrict m, const float* __re
     const double el = 116.0 * f[1] - 16.0 - yt[0][p];
     const double ea = 500.0 * (f[0] - f[1]) - yt[1][p];
     const double eb = 200.0 * (f[1] - f[2]) - yt[2][p];
-    sum += p < len ? el * el + ea * ea + eb * eb : 0.0;
+    sum += p < len ? wt[p] * (el * el + ea * ea + eb * eb) : 0.0;
     if constexpr (kGradient) {
-      // d(sum)/df_j, then d/dt_j = that times f'(t_j).
-      const double gt0 = 1000.0 * ea * fs[0];
-      const double gt1 = (232.0 * el - 1000.0 * ea + 400.0 * eb) * fs[1];
-      const double gt2 = -400.0 * eb * fs[2];
+      // d(sum)/df_j, then d/dt_j = that times f'(t_j); the weight scales the residual's pull.
+      const double ql = wt[p] * el, qa = wt[p] * ea, qb = wt[p] * eb;
+      const double gt0 = 1000.0 * qa * fs[0];
+      const double gt1 = (232.0 * ql - 1000.0 * qa + 400.0 * qb) * fs[1];
+      const double gt2 = -400.0 * qb * fs[2];
       double ga[3], gas[3];
 #pragma GCC unroll 8
       for (int c = 0; c < 3; ++c) {
@@ -183,22 +189,29 @@ double ColorLanes(const Model& mo, const double* __restrict m, const float* __re
 // ColorLanes over a block of `len` <= kBlock pixels, on 16 lanes when that is enough (short
 // receding-horizon windows), else on kBlock.
 template <int N, bool kGradient>
-double ColorBlock(const Model& mo, const double* m, const float* y, double* gm, int len) {
-  return len <= kShortBlock ? ColorLanes<N, kGradient, kShortBlock>(mo, m, y, gm, len)
-                            : ColorLanes<N, kGradient, kBlock>(mo, m, y, gm, len);
+double ColorBlock(const Model& mo, const double* m, const float* y, const float* q, double* gm,
+                  int len) {
+  return len <= kShortBlock ? ColorLanes<N, kGradient, kShortBlock>(mo, m, y, q, gm, len)
+                            : ColorLanes<N, kGradient, kBlock>(mo, m, y, q, gm, len);
 }
 
-// The residuals e = Lab(KM(m_p)) - y_p (res: len x 3) and the Jacobians d(Lab)/dm (jac:
-// len x 3 x N, row-major per pixel) of `len` <= kBlock pixels; returns the sum of |e|^2.
-// The same arithmetic as ColorBlock, in forward mode.
+// The weighted residuals e = sqrt(q_p) (Lab(KM(m_p)) - y_p) (res: len x 3) and their Jacobians
+// sqrt(q_p) d(Lab)/dm (jac: len x 3 x N, row-major per pixel) of `len` <= kBlock pixels with
+// weights qw (len values, or null for all 1); returns the sum of |e|^2. With the weights inside
+// the residuals, the Gauss-Newton model below is that of the weighted objective. curv (len)
+// receives each pixel's 2 trace(J^T J) of the unweighted Jacobian (the damping scale of a step,
+// whatever its weight). The same arithmetic as ColorBlock, in forward mode.
 template <int N, int L>
 double JacobianLanes(const Model& mo, const double* __restrict m, const float* __restrict y,
-                     double* __restrict res, double* __restrict jac, int len) {
+                     const float* __restrict qw, double* __restrict res, double* __restrict jac,
+                     double* __restrict curv, int len) {
   alignas(64) double w[N][L];
   alignas(64) double yt[3][L];
+  alignas(64) double wt[L];
+  alignas(64) double ct[L];
   alignas(64) double et[3][L];
   alignas(64) double jt[3][N][L];
-  LoadLanes<N, L>(m, y, len, w, yt);
+  LoadLanes<N, L>(m, y, qw, len, w, yt, wt);
   double sum = 0.0;
 #pragma omp simd reduction(+ : sum)
   for (int p = 0; p < L; ++p) {
@@ -224,9 +237,10 @@ double JacobianLanes(const Model& mo, const double* __restrict m, const float* _
 #pragma GCC unroll 8
     for (int j = 0; j < 3; ++j)
       LabFAndSlope(mo.xyz[j][0] * r[0] + mo.xyz[j][1] * r[1] + mo.xyz[j][2] * r[2], f[j], fs[j]);
-    const double el = 116.0 * f[1] - 16.0 - yt[0][p];
-    const double ea = 500.0 * (f[0] - f[1]) - yt[1][p];
-    const double eb = 200.0 * (f[1] - f[2]) - yt[2][p];
+    const double sq = std::sqrt(wt[p]);  // exactly 1 for a weight of 1
+    const double el = sq * (116.0 * f[1] - 16.0 - yt[0][p]);
+    const double ea = sq * (500.0 * (f[0] - f[1]) - yt[1][p]);
+    const double eb = sq * (200.0 * (f[1] - f[2]) - yt[2][p]);
     et[0][p] = el;
     et[1][p] = ea;
     et[2][p] = eb;
@@ -240,6 +254,7 @@ double JacobianLanes(const Model& mo, const double* __restrict m, const float* _
       da[c] = 500.0 * (x0 - x1) * dr[c];
       db[c] = 200.0 * (x1 - x2) * dr[c];
     }
+    double curvature = 0.0;  // trace(J^T J) of the unweighted Jacobian
 #pragma GCC unroll 8
     for (int i = 0; i < N; ++i) {
       double jl = 0.0, ja = 0.0, jb = 0.0;
@@ -250,24 +265,27 @@ double JacobianLanes(const Model& mo, const double* __restrict m, const float* _
         ja += da[c] * q;
         jb += db[c] * q;
       }
-      jt[0][i][p] = jl;
-      jt[1][i][p] = ja;
-      jt[2][i][p] = jb;
+      jt[0][i][p] = jl * sq;
+      jt[1][i][p] = ja * sq;
+      jt[2][i][p] = jb * sq;
+      curvature += jl * jl + ja * ja + jb * jb;
     }
+    ct[p] = 2.0 * curvature;
   }
   for (int p = 0; p < len; ++p) {
     for (int c = 0; c < 3; ++c) res[p * 3 + c] = et[c][p];
     for (int c = 0; c < 3; ++c)
       for (int i = 0; i < N; ++i) jac[(p * 3 + c) * N + i] = jt[c][i][p];
+    curv[p] = ct[p];
   }
   return sum;
 }
 
 template <int N>
-double JacobianBlock(const Model& mo, const double* m, const float* y, double* res, double* jac,
-                     int len) {
-  return len <= kShortBlock ? JacobianLanes<N, kShortBlock>(mo, m, y, res, jac, len)
-                            : JacobianLanes<N, kBlock>(mo, m, y, res, jac, len);
+double JacobianBlock(const Model& mo, const double* m, const float* y, const float* q, double* res,
+                     double* jac, double* curv, int len) {
+  return len <= kShortBlock ? JacobianLanes<N, kShortBlock>(mo, m, y, q, res, jac, curv, len)
+                            : JacobianLanes<N, kBlock>(mo, m, y, q, res, jac, curv, len);
 }
 
 // Euclidean projection of x (N values) onto the simplex into out, branch-free: Michelot's
@@ -291,11 +309,14 @@ inline void ProjectRow(const double* x, double* out) {
 }
 
 // One zero-delay problem (see the header): `rows` commands v driving the chamber from
-// `chamber` (the mixture deposited just before the first of them), targets rows x 3.
+// `chamber` (the mixture deposited just before the first of them), targets rows x 3, weights
+// rows values (null: every weight 1).
 struct Window {
   std::int64_t rows = 0;
   const float* target = nullptr;
   const double* chamber = nullptr;
+  const float* weight = nullptr;
+  const float* WeightAt(std::int64_t row) const { return weight ? weight + row : nullptr; }
 };
 
 // J of the commands v over the window and, if gm is non-null, dJ/dM in gm (rows x N). The
@@ -312,8 +333,8 @@ double Evaluate(const Model& mo, const Window& win, const double* v, double* gm)
       const double* in = v + (b + p) * N;
       for (int i = 0; i < N; ++i) m[p * N + i] = state[i] = mo.keep * state[i] + mo.xi * in[i];
     }
-    sum += gm ? ColorBlock<N, true>(mo, m, win.target + b * 3, gm + b * N, len)
-              : ColorBlock<N, false>(mo, m, win.target + b * 3, nullptr, len);
+    sum += gm ? ColorBlock<N, true>(mo, m, win.target + b * 3, win.WeightAt(b), gm + b * N, len)
+              : ColorBlock<N, false>(mo, m, win.target + b * 3, win.WeightAt(b), nullptr, len);
   }
   return sum;
 }
@@ -555,6 +576,7 @@ class GaussNewtonSolver {
   // The model's state at one iterate.
   struct Point {
     std::vector<double> res, jac, gm;
+    std::vector<double> curvature;  // per row: 2 trace(J^T J), unweighted
   };
 
   void Reserve(std::size_t rows) {
@@ -563,6 +585,7 @@ class GaussNewtonSolver {
       p->res.resize(rows * 3);
       p->jac.resize(rows * 3 * N);
       p->gm.resize(rows * N);
+      p->curvature.resize(rows);
     }
     for (auto* a : {&g_, &dv_, &vt_, &u0_, &h_}) a->resize(rows * N);
     f_.resize(rows * N * N);
@@ -582,8 +605,8 @@ class GaussNewtonSolver {
         const double* in = v + (b + q) * N;
         for (int i = 0; i < N; ++i) m[q * N + i] = state[i] = mo.keep * state[i] + mo.xi * in[i];
       }
-      sum += JacobianBlock<N>(mo, m, win.target + b * 3, p.res.data() + b * 3,
-                              p.jac.data() + b * 3 * N, len);
+      sum += JacobianBlock<N>(mo, m, win.target + b * 3, win.WeightAt(b), p.res.data() + b * 3,
+                              p.jac.data() + b * 3 * N, p.curvature.data() + b, len);
     }
     // dJ/dM_j = 2 J_j^T e_j.
     for (std::int64_t r = 0; r < win.rows; ++r) {
@@ -714,6 +737,9 @@ class GaussNewtonSolver {
           if (i == k) trace += d;
         }
       const double xi = mo.xi;
+      // A weighted row is damped by its unweighted curvature, so that a row of weight 0 (whose
+      // weighted Jacobian vanishes) is damped like any other; unweighted, the two are equal.
+      if (win.weight) trace = cur_.curvature[r];
       const double nu = mu * xi * xi * trace / N + 1e-12;
       for (int i = 0; i < N; ++i) {
         for (int k = 0; k < N; ++k) S[i][k] += P[i][k];
@@ -803,13 +829,14 @@ struct PathProblem {
   std::int64_t steps = 0;         // T
   std::int64_t rows = 0;          // commands that reach a pixel: max(0, T - delay)
   const float* target = nullptr;  // rows x 3: target_{j + delay} (borrowed)
+  const float* weight = nullptr;  // rows: weight_{j + delay} (borrowed); null: every weight 1
   std::vector<double> chamber0;   // m_default
   double fixed_objective = 0;     // J of the first min(T, delay) pixels (default mixture)
 };
 
 template <int N>
 PathProblem MakePathProblem(const Model& mo, const NozzleParams& nozzle,
-                            std::span<const float> target_lab) {
+                            std::span<const float> target_lab, std::span<const float> weight) {
   PathProblem pp;
   pp.n = N;
   pp.delay = nozzle.delay;
@@ -818,11 +845,14 @@ PathProblem MakePathProblem(const Model& mo, const NozzleParams& nozzle,
   pp.chamber0 = ResolvedDefaultMixture(nozzle, N);
   const std::size_t shift = static_cast<std::size_t>(std::min<std::int64_t>(pp.steps, pp.delay));
   pp.target = target_lab.data() + shift * 3;
+  const float* q = weight.empty() ? nullptr : weight.data();
+  if (q) pp.weight = q + shift;
   // The first `delay` pixels deposit m_default whatever the commands.
   double fixed[N];
   for (int i = 0; i < N; ++i) fixed[i] = pp.chamber0[static_cast<std::size_t>(i)];
   for (std::size_t t = 0; t < shift; ++t)
-    pp.fixed_objective += ColorBlock<N, false>(mo, fixed, target_lab.data() + t * 3, nullptr, 1);
+    pp.fixed_objective +=
+        ColorBlock<N, false>(mo, fixed, target_lab.data() + t * 3, q ? q + t : nullptr, nullptr, 1);
   return pp;
 }
 
@@ -842,13 +872,15 @@ double StreamObjective(const Model& mo, const PathProblem& pp, const double* v, 
       for (int i = 0; i < N; ++i) out[i] = mo.keep * state[i] + mo.xi * in[i];
       for (int i = 0; i < N; ++i) state[i] = out[i];
     }
-    sum += ColorBlock<N, false>(mo, m, pp.target + b * 3, nullptr, len);
+    sum += ColorBlock<N, false>(mo, m, pp.target + b * 3, pp.weight ? pp.weight + b : nullptr,
+                                nullptr, len);
   }
   return sum;
 }
 
 void CheckInputs(const KubelkaMunk& km, const NozzleParams& nozzle,
-                 std::span<const float> target_lab, const Mixtures& u) {
+                 std::span<const float> target_lab, std::span<const float> weight,
+                 const Mixtures& u) {
   Validate(nozzle, km.materials());
   if (target_lab.size() % 3 != 0)
     throw Error(fmt::format("optimal controller: {} target values is not a multiple of 3 (Lab)",
@@ -859,6 +891,13 @@ void CheckInputs(const KubelkaMunk& km, const NozzleParams& nozzle,
   if (u.rows() != target_lab.size() / 3)
     throw Error(fmt::format("optimal controller: {} commands for {} target pixels", u.rows(),
                             target_lab.size() / 3));
+  if (!weight.empty() && weight.size() != target_lab.size() / 3)
+    throw Error(fmt::format("optimal controller: {} weights for {} target pixels", weight.size(),
+                            target_lab.size() / 3));
+  for (std::size_t t = 0; t < weight.size(); ++t)
+    if (!std::isfinite(weight[t]) || weight[t] < 0.0f)
+      throw Error(fmt::format("optimal controller: step {} has weight {}, not a finite value >= 0",
+                              t, weight[t]));
 }
 
 void CheckOptions(const OptimalOptions& o, const NozzleParams& nozzle) {
@@ -894,7 +933,7 @@ void RecedingChunk(const Model& mo, const PathProblem& pp, const double* warm, i
     const std::int64_t len = std::min<std::int64_t>(window, pp.rows - j);
     for (std::int64_t r = have; r < len; ++r)
       for (int i = 0; i < N; ++i) v[r * N + i] = warm[(j + r) * N + i];
-    const Window win{len, pp.target + j * 3, state};
+    const Window win{len, pp.target + j * 3, state, pp.weight ? pp.weight + j : nullptr};
     solver.StartWindow();
     solver.Solve(mo, win, v.data(), iterations, 0.0);
     if (j >= begin) std::copy(v.begin(), v.begin() + N, out + j * N);
@@ -906,12 +945,12 @@ void RecedingChunk(const Model& mo, const PathProblem& pp, const double* warm, i
 
 template <int N, class Solver>
 Mixtures Optimize(const KubelkaMunk& km, const NozzleParams& nozzle,
-                  std::span<const float> target_lab, const Mixtures& warm_start,
-                  const OptimalOptions& options, OptimalStats* stats,
+                  std::span<const float> target_lab, std::span<const float> weight,
+                  const Mixtures& warm_start, const OptimalOptions& options, OptimalStats* stats,
                   const OptimalProgressFn& progress) {
   const Clock::time_point start_time = Clock::now();
   const Model mo = MakeModel(km, nozzle);
-  const PathProblem pp = MakePathProblem<N>(mo, nozzle, target_lab);
+  const PathProblem pp = MakePathProblem<N>(mo, nozzle, target_lab, weight);
   Mixtures result = warm_start;
   const double* warm = warm_start.w.data();
   double* out = result.w.data();
@@ -971,7 +1010,8 @@ Mixtures Optimize(const KubelkaMunk& km, const NozzleParams& nozzle,
         } else {
           const std::int64_t wend = std::min(rows, end + lead);
           v.assign(warm + wstart * N, warm + wend * N);
-          const Window win{wend - wstart, pp.target + wstart * 3, state};
+          const Window win{wend - wstart, pp.target + wstart * 3, state,
+                           pp.weight ? pp.weight + wstart : nullptr};
           Trace tr;
           if (trace) tr = Trace{&stats->history, &stats->seconds, start_time, pp.fixed_objective};
           solver.Reset();
@@ -1037,10 +1077,17 @@ void ReadOption(const nlohmann::json& json, const char* key, T& out) {
   }
 }
 
+// The weights as the solver takes them: empty when every one is 1 (the unweighted objective).
+std::span<const float> UnlessUniform(const std::vector<float>& weight) {
+  for (const float q : weight)
+    if (q != 1.0f) return weight;
+  return {};
+}
+
 class OptimalController : public Controller {
  public:
-  OptimalController(const ControllerOptions& options, const OptimalOptions& optimal)
-      : options_(options), optimal_(optimal) {
+  explicit OptimalController(const ControllerOptions& options)
+      : options_(options), optimal_(options.optimal) {
     if (optimal_.threads == 0) optimal_.threads = options.threads;
   }
   std::string name() const override { return "optimal"; }
@@ -1053,10 +1100,14 @@ class OptimalController : public Controller {
       report = [&progress](double fraction, double objective) {
         progress(fraction, fmt::format("J {:.4g}", objective));
       };
-    Mixtures u =
-        OptimizeCommands(*job.km, job.nozzle, job.target_lab, warm, optimal_, nullptr, report);
+    Mixtures u = OptimizeCommands(*job.km, job.nozzle, job.target_lab, UnlessUniform(job.weight),
+                                  warm, optimal_, nullptr, report);
     if (progress) progress(1.0, "");
     return u;
+  }
+  // metrics.json records the options the optimum was computed with, as given.
+  void Describe(nlohmann::json& metrics) const override {
+    metrics["optimal"] = ToJson(options_.optimal);
   }
 
  private:
@@ -1130,18 +1181,9 @@ nlohmann::json ToJson(const OptimalOptions& o) {
           {"threads", o.threads}};
 }
 
-std::unique_ptr<Controller> MakeOptimalController(const ControllerOptions& options,
-                                                  const OptimalOptions& optimal) {
+std::unique_ptr<Controller> MakeOptimalController(const ControllerOptions& options) {
   Validate(options);
-  Validate(optimal);
-  return std::make_unique<OptimalController>(options, optimal);
-}
-
-void RegisterOptimalController(const OptimalOptions& optimal) {
-  Validate(optimal);
-  RegisterController("optimal", [optimal](const ControllerOptions& options) {
-    return MakeOptimalController(options, optimal);
-  });
+  return std::make_unique<OptimalController>(options);
 }
 
 int ChunkOverlap(double xi, double tolerance) {
@@ -1169,18 +1211,24 @@ Mixtures PlainShift(const Mixtures& inverse, const NozzleParams& nozzle) {
 double TrajectoryObjective(const KubelkaMunk& km, const NozzleParams& nozzle,
                            std::span<const float> target_lab, const Mixtures& u,
                            Mixtures* gradient) {
-  CheckInputs(km, nozzle, target_lab, u);
+  return TrajectoryObjective(km, nozzle, target_lab, {}, u, gradient);
+}
+
+double TrajectoryObjective(const KubelkaMunk& km, const NozzleParams& nozzle,
+                           std::span<const float> target_lab, std::span<const float> weight,
+                           const Mixtures& u, Mixtures* gradient) {
+  CheckInputs(km, nozzle, target_lab, weight, u);
   return DispatchMaterials(km.materials(), [&](auto k) {
     constexpr int N = decltype(k)::value;
     const Model mo = MakeModel(km, nozzle);
-    const PathProblem pp = MakePathProblem<N>(mo, nozzle, target_lab);
+    const PathProblem pp = MakePathProblem<N>(mo, nozzle, target_lab, weight);
     if (!gradient) {
       double state[N];
       std::copy(pp.chamber0.begin(), pp.chamber0.end(), state);
       return pp.fixed_objective + StreamObjective<N>(mo, pp, u.w.data(), 0, pp.rows, state);
     }
     *gradient = Mixtures(u.rows(), N);  // zero: the last n commands reach no pixel
-    const Window win{pp.rows, pp.target, pp.chamber0.data()};
+    const Window win{pp.rows, pp.target, pp.chamber0.data(), pp.weight};
     double* g = gradient->w.data();
     const double j = pp.fixed_objective + Evaluate<N>(mo, win, u.w.data(), g);
     Adjoint<N>(mo, pp.rows, g, g);  // in place: each row is read before it is written
@@ -1192,15 +1240,22 @@ Mixtures OptimizeCommands(const KubelkaMunk& km, const NozzleParams& nozzle,
                           std::span<const float> target_lab, const Mixtures& warm_start,
                           const OptimalOptions& options, OptimalStats* stats,
                           const OptimalProgressFn& progress) {
-  CheckInputs(km, nozzle, target_lab, warm_start);
+  return OptimizeCommands(km, nozzle, target_lab, {}, warm_start, options, stats, progress);
+}
+
+Mixtures OptimizeCommands(const KubelkaMunk& km, const NozzleParams& nozzle,
+                          std::span<const float> target_lab, std::span<const float> weight,
+                          const Mixtures& warm_start, const OptimalOptions& options,
+                          OptimalStats* stats, const OptimalProgressFn& progress) {
+  CheckInputs(km, nozzle, target_lab, weight, warm_start);
   CheckOptions(options, nozzle);
   return DispatchMaterials(km.materials(), [&](auto k) {
     constexpr int N = decltype(k)::value;
     if (options.solver == OptimalSolver::kSpg)
-      return Optimize<N, SpgSolver<N>>(km, nozzle, target_lab, warm_start, options, stats,
+      return Optimize<N, SpgSolver<N>>(km, nozzle, target_lab, weight, warm_start, options, stats,
                                        progress);
-    return Optimize<N, GaussNewtonSolver<N>>(km, nozzle, target_lab, warm_start, options, stats,
-                                             progress);
+    return Optimize<N, GaussNewtonSolver<N>>(km, nozzle, target_lab, weight, warm_start, options,
+                                             stats, progress);
   });
 }
 

@@ -4,8 +4,10 @@
 // the simplex) the nozzle deposits M = A u + b (print/nozzle.h) and pixel t gets the colour
 // KM(M_t). The objective is the plain sum of squared CIE 1976 colour differences
 //
-//     J(u) = sum_t |Lab(KM(M_t)) - target_t|^2        (target: the gamut-mapped colour)
+//     J(u) = sum_t q_t |Lab(KM(M_t)) - target_t|^2    (target: the gamut-mapped colour)
 //
+// with the job's per-step weights q_t >= 0 (Job::weight: 1 for every pixel of an image, 0 for a
+// step whose colour is not seen, whose command then serves only the steps after it).
 // minimised over all u on the simplex. Squared DeltaE76 rather than a robust variant: it is
 // smooth everywhere (DeltaE itself has a kink at zero error, where most in-gamut pixels end up),
 // it is a least-squares objective, which the Gauss-Newton step below needs, and PSNR, the
@@ -55,33 +57,10 @@
 #include "color/kubelka_munk.h"
 #include "color/mixture.h"
 #include "control/controller.h"
+#include "control/optimal_options.h"
 #include "print/nozzle.h"
 
 namespace fusedep {
-
-// The solver (docs/optimal.md compares them).
-enum class OptimalSolver {
-  kGaussNewton,  // projected Gauss-Newton with an exact Riccati step (the default)
-  kSpg,          // spectral projected gradient
-};
-
-struct OptimalOptions {
-  OptimalSolver solver = OptimalSolver::kGaussNewton;
-  // Solver iterations at most, per chunk (full optimum).
-  int iterations = 200;
-  // Stop when an iteration lowers the objective by less than this fraction of it.
-  double tolerance = 1e-5;
-  // Receding horizon H in pixels (see above); 0 optimises over the whole path.
-  int horizon = 0;
-  // Solver iterations per receding-horizon window.
-  int horizon_iterations = 3;
-  // Commands per parallel chunk; 0 solves the whole path as one problem (no split).
-  std::int64_t chunk_steps = 4096;
-  // Neglected influence across a chunk boundary: sets the overlap (ChunkOverlap).
-  double overlap_tolerance = 1e-6;
-  // Threads for the chunks; 0 uses all cores. The result does not depend on it.
-  int threads = 0;
-};
 
 // What a solve did. Objectives are J above, over the whole path.
 struct OptimalStats {
@@ -107,6 +86,11 @@ using OptimalProgressFn = std::function<void(double fraction, double objective)>
 double TrajectoryObjective(const KubelkaMunk& km, const NozzleParams& nozzle,
                            std::span<const float> target_lab, const Mixtures& u,
                            Mixtures* gradient = nullptr);
+// The weighted objective J_q(u) = sum_t q_t |Lab(KM(M_t)) - target_t|^2 (Job::weight: T values
+// >= 0, finite; empty means every q_t = 1, the objective above bit for bit) and its gradient.
+double TrajectoryObjective(const KubelkaMunk& km, const NozzleParams& nozzle,
+                           std::span<const float> target_lab, std::span<const float> weight,
+                           const Mixtures& u, Mixtures* gradient = nullptr);
 
 // The commands minimising J (or its receding-horizon approximation), starting from
 // `warm_start` (T x N, rows on the simplex: the delay controller's output, or PlainShift).
@@ -115,28 +99,21 @@ Mixtures OptimizeCommands(const KubelkaMunk& km, const NozzleParams& nozzle,
                           std::span<const float> target_lab, const Mixtures& warm_start,
                           const OptimalOptions& options, OptimalStats* stats = nullptr,
                           const OptimalProgressFn& progress = {});
+// The same for the weighted objective J_q (weights as TrajectoryObjective takes them; a step of
+// weight 0 counts for nothing, so its command only serves the steps after it).
+Mixtures OptimizeCommands(const KubelkaMunk& km, const NozzleParams& nozzle,
+                          std::span<const float> target_lab, std::span<const float> weight,
+                          const Mixtures& warm_start, const OptimalOptions& options,
+                          OptimalStats* stats = nullptr, const OptimalProgressFn& progress = {});
 
 // The plain shift by the delay: u_t = inverse_{t+n}, and the last inverse for the last n steps.
 Mixtures PlainShift(const Mixtures& inverse, const NozzleParams& nozzle);
 
-// The controller ("optimal"): warm start from the delay controller (ControllerOptions::delay),
-// then OptimizeCommands. ControllerOptions::threads is used where optimal.threads is 0. The
-// progress note is the objective estimate, e.g. "J 1.234e+05".
-std::unique_ptr<Controller> MakeOptimalController(const ControllerOptions& options,
-                                                  const OptimalOptions& optimal = {});
-
-// Registers "optimal" with MakeController, with these options (for a command line that parses
-// them, once at start-up). Throws Error if the name is already registered.
-void RegisterOptimalController(const OptimalOptions& optimal = {});
-
-// JSON: {"solver": "gauss-newton" | "spg", "iterations": 200, "tolerance": 1e-5, "horizon": 0,
-// "horizon_iterations": 3, "chunk_steps": 4096, "overlap_tolerance": 1e-6, "threads": 0}; every
-// key optional with the default shown. Throws Error for unknown keys, wrong types or values out
-// of range (the checks of OptimizeCommands, except horizon vs the nozzle delay, which needs the
-// nozzle).
-OptimalOptions OptimalOptionsFromJson(const nlohmann::json& json);
-nlohmann::json ToJson(const OptimalOptions& options);
-void Validate(const OptimalOptions& options);
+// The controller ("optimal"), a built-in of MakePlanner: warm start from the delay controller
+// (ControllerOptions::delay), then OptimizeCommands with ControllerOptions::optimal and the
+// job's weights. ControllerOptions::threads is used where optimal.threads is 0. The progress note
+// is the objective estimate, e.g. "J 1.234e+05".
+std::unique_ptr<Controller> MakeOptimalController(const ControllerOptions& options);
 
 // The chunk overlap for a mixing ratio: the smallest k >= 1 with (1 - xi)^k <= tolerance
 // (1 for xi = 1). Throws Error unless 0 < tolerance < 1.

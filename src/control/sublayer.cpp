@@ -207,6 +207,105 @@ bool LinearMixing::CentralProjection(const color::Vec3<double>& t, double* w) co
   return true;
 }
 
+namespace {
+
+// |Lab(P m) - target|^2 under the linear model.
+double LabEnergy(const LinearMixing& model, const color::Vec3<double>& target, const double* m) {
+  const color::Vec3<double> lab = color::LinearToLab(model.Color(m));
+  const double e0 = lab[0] - target[0], e1 = lab[1] - target[1], e2 = lab[2] - target[2];
+  return e0 * e0 + e1 * e1 + e2 * e2;
+}
+
+// Levenberg-Marquardt on (a, b) = (m_1, m_2) without constraints, from m (updated in place);
+// d1, d2 are P's columns differences p_1 - p_0 and p_2 - p_0.
+void RefineInterior(const LinearMixing& model, const color::Vec3<double>& target,
+                    const color::Vec3<double>& d1, const color::Vec3<double>& d2, double* m) {
+  double e = LabEnergy(model, target, m), mu = 1e-3;
+  for (int it = 0; it < kInvertIterations && e > 1e-28; ++it) {
+    const color::Vec3<double> rgb = model.Color(m);
+    const color::Vec3<double> lab = color::LinearToLab(rgb);
+    const auto jl = color::LinearToLabJacobian(rgb);
+    double a11 = 0, a12 = 0, a22 = 0, g1 = 0, g2 = 0;
+    for (int c = 0; c < 3; ++c) {
+      const double ja = jl[c][0] * d1[0] + jl[c][1] * d1[1] + jl[c][2] * d1[2];
+      const double jb = jl[c][0] * d2[0] + jl[c][1] * d2[1] + jl[c][2] * d2[2];
+      const double r = lab[c] - target[c];
+      a11 += ja * ja;
+      a12 += ja * jb;
+      a22 += jb * jb;
+      g1 += ja * r;
+      g2 += jb * r;
+    }
+    bool accepted = false;
+    for (int tries = 0; tries < 10; ++tries, mu *= 10) {
+      const double b11 = a11 * (1 + mu), b22 = a22 * (1 + mu);
+      const double det = b11 * b22 - a12 * a12;
+      if (!(det > 0)) continue;
+      const double da = -(b22 * g1 - a12 * g2) / det, db = -(b11 * g2 - a12 * g1) / det;
+      const double trial[3] = {m[0] - da - db, m[1] + da, m[2] + db};
+      // Colours of mixtures off the simplex can leave the cube's positive octant.
+      const color::Vec3<double> c = model.Color(trial);
+      if (c[0] < 0 || c[1] < 0 || c[2] < 0) continue;
+      const double et = LabEnergy(model, target, trial);
+      if (et < e) {
+        const double gain = e - et;
+        std::copy(trial, trial + 3, m);
+        e = et;
+        mu = std::max(mu * 0.1, 1e-12);
+        accepted = gain > 1e-15 * (1 + e);
+        break;
+      }
+    }
+    if (!accepted) break;
+  }
+}
+
+// The edge from vertex i to vertex (i + 1) % 3: a dense sample refined by golden-section search;
+// offers the best sample and the search's end point.
+template <class Offer>
+void SearchEdge(const LinearMixing& model, const color::Vec3<double>& target, int i,
+                Offer&& offer) {
+  constexpr double kGolden = 0.6180339887498949;  // (sqrt 5 - 1) / 2
+  const int j = (i + 1) % 3;
+  auto at = [&](double s, double* m) {
+    m[0] = m[1] = m[2] = 0;
+    m[i] = 1 - s;
+    m[j] = s;
+  };
+  auto energy = [&](const double* m) { return LabEnergy(model, target, m); };
+  double m[3], best_s = 0, best_e = std::numeric_limits<double>::infinity();
+  for (int k = 0; k <= kInvertGrid * 4; ++k) {
+    const double s = static_cast<double>(k) / (kInvertGrid * 4);
+    at(s, m);
+    const double e = energy(m);
+    if (e < best_e) best_e = e, best_s = s;
+  }
+  double lo = std::max(0.0, best_s - 1.0 / (kInvertGrid * 4));
+  double hi = std::min(1.0, best_s + 1.0 / (kInvertGrid * 4));
+  double x1 = hi - kGolden * (hi - lo), x2 = lo + kGolden * (hi - lo);
+  at(x1, m);
+  double f1 = energy(m);
+  at(x2, m);
+  double f2 = energy(m);
+  for (int it = 0; it < 60 && hi - lo > 1e-13; ++it) {
+    if (f1 < f2) {
+      hi = x2, x2 = x1, f2 = f1, x1 = hi - kGolden * (hi - lo);
+      at(x1, m);
+      f1 = energy(m);
+    } else {
+      lo = x1, x1 = x2, f1 = f2, x2 = lo + kGolden * (hi - lo);
+      at(x2, m);
+      f2 = energy(m);
+    }
+  }
+  at(best_s, m);
+  offer(m);
+  at(0.5 * (lo + hi), m);
+  offer(m);
+}
+
+}  // namespace
+
 void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
   // Minimum-DeltaE76 clipping under the linear model, as GamutMap does under Kubelka-Munk:
   // minimise E(w) = |Lab(P w) - Lab(t)|^2 over the simplex. The minimum lies inside the
@@ -215,14 +314,9 @@ void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
   // and from the best node of a coarse grid, kept only if it ends inside; and on each edge a
   // dense sample refined by golden-section search. The best of these wins.
   const color::Vec3<double> target = color::LinearToLab(t);
-  auto energy = [&](const double* m) {
-    const color::Vec3<double> lab = color::LinearToLab(Color(m));
-    const double e0 = lab[0] - target[0], e1 = lab[1] - target[1], e2 = lab[2] - target[2];
-    return e0 * e0 + e1 * e1 + e2 * e2;
-  };
   double best = std::numeric_limits<double>::infinity();
   auto offer = [&](const double* m) {
-    const double e = energy(m);
+    const double e = LabEnergy(*this, target, m);
     if (e < best) {
       best = e;
       std::copy(m, m + 3, w);
@@ -237,7 +331,7 @@ void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
       const double m[3] = {static_cast<double>(kInvertGrid - i - j) / kInvertGrid,
                            static_cast<double>(i) / kInvertGrid,
                            static_cast<double>(j) / kInvertGrid};
-      const double e = energy(m);
+      const double e = LabEnergy(*this, target, m);
       if (e < grid_best) {
         grid_best = e;
         std::copy(m, m + 3, grid_start);
@@ -247,86 +341,12 @@ void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
   const color::Vec3<double> d1 = Sub(p_[1], p_[0]), d2 = Sub(p_[2], p_[0]);
   for (const double* start : {CentralProjection(t, central) ? central : grid_start, grid_start}) {
     double m[3] = {start[0], start[1], start[2]};
-    double e = energy(m), mu = 1e-3;
-    for (int it = 0; it < kInvertIterations && e > 1e-28; ++it) {
-      const color::Vec3<double> rgb = Color(m);
-      const color::Vec3<double> lab = color::LinearToLab(rgb);
-      const auto jl = color::LinearToLabJacobian(rgb);
-      double a11 = 0, a12 = 0, a22 = 0, g1 = 0, g2 = 0;
-      for (int c = 0; c < 3; ++c) {
-        const double ja = jl[c][0] * d1[0] + jl[c][1] * d1[1] + jl[c][2] * d1[2];
-        const double jb = jl[c][0] * d2[0] + jl[c][1] * d2[1] + jl[c][2] * d2[2];
-        const double r = lab[c] - target[c];
-        a11 += ja * ja;
-        a12 += ja * jb;
-        a22 += jb * jb;
-        g1 += ja * r;
-        g2 += jb * r;
-      }
-      bool accepted = false;
-      for (int tries = 0; tries < 10; ++tries, mu *= 10) {
-        const double b11 = a11 * (1 + mu), b22 = a22 * (1 + mu);
-        const double det = b11 * b22 - a12 * a12;
-        if (!(det > 0)) continue;
-        const double da = -(b22 * g1 - a12 * g2) / det, db = -(b11 * g2 - a12 * g1) / det;
-        const double trial[3] = {m[0] - da - db, m[1] + da, m[2] + db};
-        // Colours of mixtures off the simplex can leave the cube's positive octant.
-        const color::Vec3<double> c = Color(trial);
-        if (c[0] < 0 || c[1] < 0 || c[2] < 0) continue;
-        const double et = energy(trial);
-        if (et < e) {
-          const double gain = e - et;
-          std::copy(trial, trial + 3, m);
-          e = et;
-          mu = std::max(mu * 0.1, 1e-12);
-          accepted = gain > 1e-15 * (1 + e);
-          break;
-        }
-      }
-      if (!accepted) break;
-    }
+    RefineInterior(*this, target, d1, d2, m);
     if (m[0] >= 0 && m[1] >= 0 && m[2] >= 0) offer(m);
   }
 
   // Edges (vertices included).
-  constexpr double kGolden = 0.6180339887498949;  // (sqrt 5 - 1) / 2
-  for (int i = 0; i < 3; ++i) {
-    const int j = (i + 1) % 3;
-    auto at = [&](double s, double* m) {
-      m[0] = m[1] = m[2] = 0;
-      m[i] = 1 - s;
-      m[j] = s;
-    };
-    double m[3], best_s = 0, best_e = std::numeric_limits<double>::infinity();
-    for (int k = 0; k <= kInvertGrid * 4; ++k) {
-      const double s = static_cast<double>(k) / (kInvertGrid * 4);
-      at(s, m);
-      const double e = energy(m);
-      if (e < best_e) best_e = e, best_s = s;
-    }
-    double lo = std::max(0.0, best_s - 1.0 / (kInvertGrid * 4));
-    double hi = std::min(1.0, best_s + 1.0 / (kInvertGrid * 4));
-    double x1 = hi - kGolden * (hi - lo), x2 = lo + kGolden * (hi - lo);
-    at(x1, m);
-    double f1 = energy(m);
-    at(x2, m);
-    double f2 = energy(m);
-    for (int it = 0; it < 60 && hi - lo > 1e-13; ++it) {
-      if (f1 < f2) {
-        hi = x2, x2 = x1, f2 = f1, x1 = hi - kGolden * (hi - lo);
-        at(x1, m);
-        f1 = energy(m);
-      } else {
-        lo = x1, x1 = x2, f1 = f2, x2 = lo + kGolden * (hi - lo);
-        at(x2, m);
-        f2 = energy(m);
-      }
-    }
-    at(best_s, m);
-    offer(m);
-    at(0.5 * (lo + hi), m);
-    offer(m);
-  }
+  for (int i = 0; i < 3; ++i) SearchEdge(*this, target, i, offer);
 }
 
 std::vector<Point> ConvexHull(std::span<const Point> points) {
@@ -446,23 +466,14 @@ DistinctColors::DistinctColors(std::span<const double> rgb) : order(rgb.size() /
     if (i == 0 || colour(order[i]) != colour(order[i - 1])) first.push_back(i);
 }
 
-SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int height,
-                           const LinearMixing& model) {
-  if (width <= 0 || height <= 0)
-    throw Error(fmt::format("sublayer plan: empty layer ({} x {} px)", width, height));
-  SublayerPlan plan;
-  plan.width = width;
-  plan.height = height;
-  const std::size_t pixels = plan.pixels();
-  if (target_linear.size() != pixels * 3)
-    throw Error(fmt::format("sublayer plan: {} target values for {} x {} px (need {})",
-                            target_linear.size(), width, height, pixels * 3));
-  for (std::size_t i = 0; i < target_linear.size(); ++i)
-    if (!std::isfinite(target_linear[i]))
-      throw Error(fmt::format("sublayer plan: non-finite target colour at pixel {}", i / 3));
+namespace {
 
-  // Step 2: the mixtures the linear model says make each target, solved once per distinct
-  // colour (in parallel; each solve is independent, so the result does not depend on threads).
+// Step 2: the mixtures the linear model says make each target (into plan.linear_mixtures), solved
+// once per distinct colour (in parallel; each solve is independent, so the result does not depend
+// on threads); returns each pixel's mixture as a point of the simplex plane.
+std::vector<Point> SolveLinearMixtures(std::span<const double> target_linear,
+                                       const LinearMixing& model, SublayerPlan& plan) {
+  const std::size_t pixels = plan.pixels();
   const DistinctColors distinct(target_linear);
   Mixtures solved(distinct.size(), 3);
   const auto colours = static_cast<std::int64_t>(distinct.size());
@@ -482,63 +493,66 @@ SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int
       points[p] = {w[1], w[2]};
     }
   }
+  return points;
+}
 
-  // Step 3: the smallest simplex containing them: a triangle, or a segment or a point.
+// Step 3: the smallest simplex containing the points: a triangle, or a segment or a point.
+std::vector<Point> EnclosingSimplex(const std::vector<Point>& points, int& hull_vertices) {
   const std::vector<Point> hull = ConvexHull(points);
   double hull_area = 0;
   for (std::size_t i = 2; i < hull.size(); ++i)
     hull_area += 0.5 * Cross(hull[0], hull[i - 1], hull[i]);
-  std::vector<Point> vertices;
   if (hull.size() >= 3 && hull_area > kDegenerateArea) {
-    const auto tri = MinimumEnclosingTriangle(points, &plan.hull_vertices);
-    vertices.assign(tri.begin(), tri.end());
-  } else if (hull.size() >= 2) {  // collinear: the hull's two farthest points
-    std::size_t a = 0, b = 1;
-    double far = -1;
-    for (std::size_t i = 0; i < hull.size(); ++i)
-      for (std::size_t j = i + 1; j < hull.size(); ++j) {
-        const double d = std::hypot(hull[i][0] - hull[j][0], hull[i][1] - hull[j][1]);
-        if (d > far) {
-          far = d;
-          a = i;
-          b = j;
-        }
+    const auto tri = MinimumEnclosingTriangle(points, &hull_vertices);
+    return {tri.begin(), tri.end()};
+  }
+  if (hull.size() < 2) return {hull[0]};
+  std::size_t a = 0, b = 1;  // collinear: the hull's two farthest points
+  double far = -1;
+  for (std::size_t i = 0; i < hull.size(); ++i)
+    for (std::size_t j = i + 1; j < hull.size(); ++j) {
+      const double d = std::hypot(hull[i][0] - hull[j][0], hull[i][1] - hull[j][1]);
+      if (d > far) {
+        far = d;
+        a = i;
+        b = j;
       }
-    vertices = {hull[a], hull[b]};
-  } else {
-    vertices = {hull[0]};
-  }
-  const std::size_t k = vertices.size();
-
-  // Step 4: barycentric coordinates, clamped at round-off and renormalised.
-  plan.thickness.assign(pixels * k, 0.0);
-  for (std::size_t p = 0; p < pixels; ++p) {
-    double* h = plan.thickness.data() + p * k;
-    const Point& q = points[p];
-    if (k == 1) {
-      h[0] = 1;
-    } else if (k == 2) {
-      const Point& a = vertices[0];
-      const Point& b = vertices[1];
-      const double dx = b[0] - a[0], dy = b[1] - a[1];
-      const double s =
-          std::clamp(((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / (dx * dx + dy * dy), 0.0, 1.0);
-      h[0] = 1 - s;
-      h[1] = s;
-    } else {
-      const Point &a = vertices[0], &b = vertices[1], &c = vertices[2];
-      const double d = Cross(a, b, c);
-      h[1] = Cross(a, q, c) / d;
-      h[2] = Cross(a, b, q) / d;
-      h[0] = 1 - h[1] - h[2];
-      double sum = 0;
-      for (std::size_t i = 0; i < 3; ++i) sum += (h[i] = std::max(h[i], 0.0));
-      for (std::size_t i = 0; i < 3; ++i) h[i] /= sum;
     }
-  }
+  return {hull[a], hull[b]};
+}
 
-  // The strata mixtures, printed darkest first (by the linear model's luminance): the linear model
-  // does not depend on the order; the superposition model does (docs/sublayer.md).
+// Step 4: the barycentric coordinates of q in the simplex of `vertices` (K values into h),
+// clamped at round-off (or, for a point outside, onto the simplex) and renormalised.
+void Barycentric(const std::vector<Point>& vertices, const Point& q, double* h) {
+  const std::size_t k = vertices.size();
+  if (k == 1) {
+    h[0] = 1;
+  } else if (k == 2) {
+    const Point& a = vertices[0];
+    const Point& b = vertices[1];
+    const double dx = b[0] - a[0], dy = b[1] - a[1];
+    const double s =
+        std::clamp(((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / (dx * dx + dy * dy), 0.0, 1.0);
+    h[0] = 1 - s;
+    h[1] = s;
+  } else {
+    const Point &a = vertices[0], &b = vertices[1], &c = vertices[2];
+    const double d = Cross(a, b, c);
+    h[1] = Cross(a, q, c) / d;
+    h[2] = Cross(a, b, q) / d;
+    h[0] = 1 - h[1] - h[2];
+    double sum = 0;
+    for (std::size_t i = 0; i < 3; ++i) sum += (h[i] = std::max(h[i], 0.0));
+    for (std::size_t i = 0; i < 3; ++i) h[i] /= sum;
+  }
+}
+
+// The strata mixtures, printed darkest first (by the linear model's luminance): the linear model
+// does not depend on the order; the superposition model does (docs/sublayer.md). Fills
+// plan.strata and reorders plan.thickness to match.
+void OrderStrata(const std::vector<Point>& vertices, const LinearMixing& model,
+                 SublayerPlan& plan) {
+  const std::size_t k = vertices.size();
   std::vector<std::array<double, 3>> mix(k);
   for (std::size_t i = 0; i < k; ++i)
     mix[i] = {1 - vertices[i][0] - vertices[i][1], vertices[i][0], vertices[i][1]};
@@ -556,10 +570,43 @@ SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int
   for (std::size_t i = 0; i < k; ++i)
     for (int m = 0; m < 3; ++m) plan.strata.row(i)[m] = std::max(mix[print_order[i]][m], 0.0);
   std::vector<double> reordered(plan.thickness.size());
-  for (std::size_t p = 0; p < pixels; ++p)
+  for (std::size_t p = 0; p < plan.pixels(); ++p)
     for (std::size_t i = 0; i < k; ++i)
       reordered[p * k + i] = plan.thickness[p * k + print_order[i]];
   plan.thickness = std::move(reordered);
+}
+
+}  // namespace
+
+SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int height,
+                           const LinearMixing& model, std::span<const float> weight) {
+  if (width <= 0 || height <= 0)
+    throw Error(fmt::format("sublayer plan: empty layer ({} x {} px)", width, height));
+  SublayerPlan plan;
+  plan.width = width;
+  plan.height = height;
+  const std::size_t pixels = plan.pixels();
+  if (target_linear.size() != pixels * 3)
+    throw Error(fmt::format("sublayer plan: {} target values for {} x {} px (need {})",
+                            target_linear.size(), width, height, pixels * 3));
+  for (std::size_t i = 0; i < target_linear.size(); ++i)
+    if (!std::isfinite(target_linear[i]))
+      throw Error(fmt::format("sublayer plan: non-finite target colour at pixel {}", i / 3));
+  if (!weight.empty() && weight.size() != pixels)
+    throw Error(fmt::format("sublayer plan: {} weights for {} px", weight.size(), pixels));
+
+  const std::vector<Point> points = SolveLinearMixtures(target_linear, model, plan);
+  // The strata enclose the mixtures of the pixels that count (all of them when none does).
+  std::vector<Point> counted;
+  for (std::size_t p = 0; p < weight.size(); ++p)
+    if (weight[p] > 0.0f) counted.push_back(points[p]);
+  const bool all = weight.empty() || counted.empty() || counted.size() == pixels;
+  const std::vector<Point> vertices = EnclosingSimplex(all ? points : counted, plan.hull_vertices);
+  const std::size_t k = vertices.size();
+  plan.thickness.assign(pixels * k, 0.0);
+  for (std::size_t p = 0; p < pixels; ++p)
+    Barycentric(vertices, points[p], plan.thickness.data() + p * k);
+  OrderStrata(vertices, model, plan);
   return plan;
 }
 

@@ -21,7 +21,8 @@
 // describes. PlanSuperposedThicknesses is a variant that keeps the strata and re-plans the
 // thicknesses under the superposition model itself.
 //
-// The plan is not a command sequence: it does not fit Controller::Plan -> Simulate, and the
+// The plan is not a command sequence: it does not fit Controller::Plan -> Simulate (its planner,
+// control/sublayer_planner.h, returns a StratifiedPlan), and the
 // nozzle's delay does not matter (each stratum has one mixture; the chamber is purged between
 // strata). Its costs: K passes over the layer (print time x K) and K - 1 purges.
 #pragma once
@@ -109,9 +110,12 @@ struct SublayerPlan {
 };
 
 // Plans a layer from its target colours (raster order, width x height x 3, linear sRGB) under
-// the linear model. Throws Error for an empty or mis-sized target or non-finite values.
+// the linear model. `weight` (raster order, one per pixel, or empty: every pixel counts) says
+// which pixels count: the strata enclose the mixtures of those of weight > 0 only, and the others
+// get the nearest thicknesses the strata allow. Throws Error for an empty or mis-sized target or
+// weights, or non-finite values.
 SublayerPlan PlanSublayers(std::span<const double> target_linear, int width, int height,
-                           const LinearMixing& model);
+                           const LinearMixing& model, std::span<const float> weight = {});
 
 // The linear-sRGB colour of each stratum under the true model (Kubelka-Munk of its mixture) or
 // under the linear one: K x 3.

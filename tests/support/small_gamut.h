@@ -12,6 +12,7 @@
 #include "color/kubelka_munk.h"
 #include "color/materials.h"
 #include "control/controller.h"
+#include "control/image_job.h"
 #include "image/image.h"
 #include "print/path.h"
 #include "support/temp_dir.h"
@@ -79,12 +80,7 @@ inline std::unique_ptr<MappedJob> MapJob(const GamutMap& gamut, const KubelkaMun
   auto p = std::make_unique<MappedJob>();
   p->mapped = gamut.Map(image);
   p->path = Path::Serpentine(image.width, image.height);
-  p->job.path = &p->path;
-  p->job.km = &km;
-  p->job.nozzle = nozzle;
-  p->job.target_lab = p->path.ToPathOrder(p->mapped.lab, 3);
-  p->job.inverse.materials = km.materials();
-  p->job.inverse.w = p->path.ToPathOrder(p->mapped.mixtures.w, km.materials());
+  p->job = ImageJob(p->path, p->mapped, km, nozzle);
   return p;
 }
 

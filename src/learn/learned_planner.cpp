@@ -1,0 +1,60 @@
+// The "learned" planner: a trained policy (learn/policy.h) run causally along the path. It
+// registers itself with the planner registry when the learning layer is linked in (the fusedep
+// program links the whole layer, so this file's registration is never dropped).
+//
+// The policy sees the targets ahead and the nozzle state, not the job's weights: it plans every
+// step as if it counted (a policy trained with weights would need them in its state).
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "control/controller.h"
+#include "learn/policy.h"
+
+namespace fusedep::learn {
+namespace {
+
+// The policy (ControllerOptions::policy, else the bundled default) produces every command of the
+// path; the policy checks that it suits the materials and nozzle.
+class LearnedController : public Controller {
+ public:
+  explicit LearnedController(const ControllerOptions& options)
+      : policy_(LoadPolicy(options.policy.empty() ? DefaultPolicyPath()
+                                                  : std::filesystem::path(options.policy))),
+        threads_(options.threads) {}
+  std::string name() const override { return "learned"; }
+
+ protected:
+  Mixtures DoPlan(const Job& job, const ControllerProgressFn& progress) override {
+    policy_.CheckCompatible(job.materials(), job.nozzle);
+    PolicyRunOptions run;
+    run.threads = threads_;
+    if (progress) progress(0.0, "");
+    Mixtures u = policy_.Commands(job.target_lab, job.inverse, *job.km, job.nozzle, run);
+    if (progress) progress(1.0, "");
+    return u;
+  }
+
+  std::vector<std::string> Warnings(const Job& job) const override {
+    if (std::abs(policy_.info().xi - job.nozzle.xi) <= 1e-9) return {};
+    return {fmt::format(
+        "the policy was trained for xi {} and the nozzle has xi {}: it will run, but it is tuned "
+        "for the other nozzle (--controller delay or optimal adapt)",
+        policy_.info().xi, job.nozzle.xi)};
+  }
+
+ private:
+  Policy policy_;
+  int threads_;
+};
+
+[[maybe_unused]] const bool kRegistered = [] {
+  RegisterController("learned", [](const ControllerOptions& options) {
+    return std::unique_ptr<Controller>(new LearnedController(options));
+  });
+  return true;
+}();
+
+}  // namespace
+}  // namespace fusedep::learn
