@@ -209,62 +209,10 @@ bool LinearMixing::CentralProjection(const color::Vec3<double>& t, double* w) co
 
 namespace {
 
-// |Lab(P m) - target|^2 under the linear model.
-double LabEnergy(const LinearMixing& model, const color::Vec3<double>& target, const double* m) {
-  const color::Vec3<double> lab = color::LinearToLab(model.Color(m));
-  const double e0 = lab[0] - target[0], e1 = lab[1] - target[1], e2 = lab[2] - target[2];
-  return e0 * e0 + e1 * e1 + e2 * e2;
-}
-
-// Levenberg-Marquardt on (a, b) = (m_1, m_2) without constraints, from m (updated in place);
-// d1, d2 are P's columns differences p_1 - p_0 and p_2 - p_0.
-void RefineInterior(const LinearMixing& model, const color::Vec3<double>& target,
-                    const color::Vec3<double>& d1, const color::Vec3<double>& d2, double* m) {
-  double e = LabEnergy(model, target, m), mu = 1e-3;
-  for (int it = 0; it < kInvertIterations && e > 1e-28; ++it) {
-    const color::Vec3<double> rgb = model.Color(m);
-    const color::Vec3<double> lab = color::LinearToLab(rgb);
-    const auto jl = color::LinearToLabJacobian(rgb);
-    double a11 = 0, a12 = 0, a22 = 0, g1 = 0, g2 = 0;
-    for (int c = 0; c < 3; ++c) {
-      const double ja = jl[c][0] * d1[0] + jl[c][1] * d1[1] + jl[c][2] * d1[2];
-      const double jb = jl[c][0] * d2[0] + jl[c][1] * d2[1] + jl[c][2] * d2[2];
-      const double r = lab[c] - target[c];
-      a11 += ja * ja;
-      a12 += ja * jb;
-      a22 += jb * jb;
-      g1 += ja * r;
-      g2 += jb * r;
-    }
-    bool accepted = false;
-    for (int tries = 0; tries < 10; ++tries, mu *= 10) {
-      const double b11 = a11 * (1 + mu), b22 = a22 * (1 + mu);
-      const double det = b11 * b22 - a12 * a12;
-      if (!(det > 0)) continue;
-      const double da = -(b22 * g1 - a12 * g2) / det, db = -(b11 * g2 - a12 * g1) / det;
-      const double trial[3] = {m[0] - da - db, m[1] + da, m[2] + db};
-      // Colours of mixtures off the simplex can leave the cube's positive octant.
-      const color::Vec3<double> c = model.Color(trial);
-      if (c[0] < 0 || c[1] < 0 || c[2] < 0) continue;
-      const double et = LabEnergy(model, target, trial);
-      if (et < e) {
-        const double gain = e - et;
-        std::copy(trial, trial + 3, m);
-        e = et;
-        mu = std::max(mu * 0.1, 1e-12);
-        accepted = gain > 1e-15 * (1 + e);
-        break;
-      }
-    }
-    if (!accepted) break;
-  }
-}
-
-// The edge from vertex i to vertex (i + 1) % 3: a dense sample refined by golden-section search;
-// offers the best sample and the search's end point.
-template <class Offer>
-void SearchEdge(const LinearMixing& model, const color::Vec3<double>& target, int i,
-                Offer&& offer) {
+// LinearMixing::Invert's search of the edge from vertex i to vertex (i + 1) % 3: a dense sample
+// refined by golden-section search; offers the best sample and the search's end point.
+template <class Energy, class Offer>
+void SearchEdge(int i, const Energy& energy, const Offer& offer) {
   constexpr double kGolden = 0.6180339887498949;  // (sqrt 5 - 1) / 2
   const int j = (i + 1) % 3;
   auto at = [&](double s, double* m) {
@@ -272,7 +220,6 @@ void SearchEdge(const LinearMixing& model, const color::Vec3<double>& target, in
     m[i] = 1 - s;
     m[j] = s;
   };
-  auto energy = [&](const double* m) { return LabEnergy(model, target, m); };
   double m[3], best_s = 0, best_e = std::numeric_limits<double>::infinity();
   for (int k = 0; k <= kInvertGrid * 4; ++k) {
     const double s = static_cast<double>(k) / (kInvertGrid * 4);
@@ -314,9 +261,14 @@ void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
   // and from the best node of a coarse grid, kept only if it ends inside; and on each edge a
   // dense sample refined by golden-section search. The best of these wins.
   const color::Vec3<double> target = color::LinearToLab(t);
+  auto energy = [&](const double* m) {
+    const color::Vec3<double> lab = color::LinearToLab(Color(m));
+    const double e0 = lab[0] - target[0], e1 = lab[1] - target[1], e2 = lab[2] - target[2];
+    return e0 * e0 + e1 * e1 + e2 * e2;
+  };
   double best = std::numeric_limits<double>::infinity();
   auto offer = [&](const double* m) {
-    const double e = LabEnergy(*this, target, m);
+    const double e = energy(m);
     if (e < best) {
       best = e;
       std::copy(m, m + 3, w);
@@ -331,7 +283,7 @@ void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
       const double m[3] = {static_cast<double>(kInvertGrid - i - j) / kInvertGrid,
                            static_cast<double>(i) / kInvertGrid,
                            static_cast<double>(j) / kInvertGrid};
-      const double e = LabEnergy(*this, target, m);
+      const double e = energy(m);
       if (e < grid_best) {
         grid_best = e;
         std::copy(m, m + 3, grid_start);
@@ -341,12 +293,49 @@ void LinearMixing::Invert(const color::Vec3<double>& t, double* w) const {
   const color::Vec3<double> d1 = Sub(p_[1], p_[0]), d2 = Sub(p_[2], p_[0]);
   for (const double* start : {CentralProjection(t, central) ? central : grid_start, grid_start}) {
     double m[3] = {start[0], start[1], start[2]};
-    RefineInterior(*this, target, d1, d2, m);
+    double e = energy(m), mu = 1e-3;
+    for (int it = 0; it < kInvertIterations && e > 1e-28; ++it) {
+      const color::Vec3<double> rgb = Color(m);
+      const color::Vec3<double> lab = color::LinearToLab(rgb);
+      const auto jl = color::LinearToLabJacobian(rgb);
+      double a11 = 0, a12 = 0, a22 = 0, g1 = 0, g2 = 0;
+      for (int c = 0; c < 3; ++c) {
+        const double ja = jl[c][0] * d1[0] + jl[c][1] * d1[1] + jl[c][2] * d1[2];
+        const double jb = jl[c][0] * d2[0] + jl[c][1] * d2[1] + jl[c][2] * d2[2];
+        const double r = lab[c] - target[c];
+        a11 += ja * ja;
+        a12 += ja * jb;
+        a22 += jb * jb;
+        g1 += ja * r;
+        g2 += jb * r;
+      }
+      bool accepted = false;
+      for (int tries = 0; tries < 10; ++tries, mu *= 10) {
+        const double b11 = a11 * (1 + mu), b22 = a22 * (1 + mu);
+        const double det = b11 * b22 - a12 * a12;
+        if (!(det > 0)) continue;
+        const double da = -(b22 * g1 - a12 * g2) / det, db = -(b11 * g2 - a12 * g1) / det;
+        const double trial[3] = {m[0] - da - db, m[1] + da, m[2] + db};
+        // Colours of mixtures off the simplex can leave the cube's positive octant.
+        const color::Vec3<double> c = Color(trial);
+        if (c[0] < 0 || c[1] < 0 || c[2] < 0) continue;
+        const double et = energy(trial);
+        if (et < e) {
+          const double gain = e - et;
+          std::copy(trial, trial + 3, m);
+          e = et;
+          mu = std::max(mu * 0.1, 1e-12);
+          accepted = gain > 1e-15 * (1 + e);
+          break;
+        }
+      }
+      if (!accepted) break;
+    }
     if (m[0] >= 0 && m[1] >= 0 && m[2] >= 0) offer(m);
   }
 
   // Edges (vertices included).
-  for (int i = 0; i < 3; ++i) SearchEdge(*this, target, i, offer);
+  for (int i = 0; i < 3; ++i) SearchEdge(i, energy, offer);
 }
 
 std::vector<Point> ConvexHull(std::span<const Point> points) {

@@ -634,45 +634,29 @@ void ValidateStrata(const Path& path, const Mixtures& strata, std::span<const do
   if (purge_steps < 0) throw Error(fmt::format("G-code: purge length {} < 0", purge_steps));
 }
 
-}  // namespace
-
-std::string WriteStrataGcode(const PrinterDescription& printer, const Path& path,
-                             const Mixtures& strata, std::span<const double> thickness,
-                             const std::vector<std::string>& material_names, GcodeFlavor flavor,
-                             int purge_steps) {
-  ValidateStrata(path, strata, thickness, material_names, flavor, purge_steps);
-  const std::size_t n = material_names.size();
+// The strata's mixes as the G-code states them (negative round-off clamped, then rounded).
+std::vector<std::vector<std::int64_t>> StrataMixes(const Mixtures& strata, int decimals) {
   const std::size_t k_count = strata.rows();
-  const auto pixels = static_cast<std::size_t>(path.width()) * path.height();
-
-  const double pitch = printer.pixel_pitch;
-  const double height = printer.layer_height;
-  const double z_bottom = printer.origin[2] - height;
-  const double e_full = printer.FilamentPerStep();  // a bead of the full layer height
-  const double e_scale = static_cast<double>(Pow10(kEDecimals));
-  Writer w(printer, path, flavor);
-  const std::vector<Run> runs = PlanRuns(path);
-  CheckRunsOnBed(printer, w, runs);
-  // Purge line before stratum k (k >= 1): along +x below the image, two line widths apart.
-  auto purge_y = [&](std::size_t k) {
-    return printer.origin[1] - 2.0 * static_cast<double>(k) * printer.line_width;
-  };
-  if (k_count > 1 && purge_steps > 0) {
-    CheckBed(printer, printer.origin[0], purge_y(k_count - 1), "purge line");
-    CheckBed(printer, printer.origin[0] + purge_steps * pitch, purge_y(k_count - 1), "purge line");
-  }
-
   std::vector<std::vector<std::int64_t>> mixes(k_count);
   for (std::size_t k = 0; k < k_count; ++k) {
     const auto row = strata.row(k);
     std::vector<double> mix(row.begin(), row.end());
     for (double& v : mix) v = std::max(v, 0.0);
-    mixes[k] = RoundMix(mix, printer.mix_decimals);
+    mixes[k] = RoundMix(mix, decimals);
   }
-  const std::int64_t purge_e = std::llround(purge_steps * e_full * e_scale);
+  return mixes;
+}
+
+// The comments that open a strata file: what is printed, where, and its totals.
+void StrataHeader(const PrinterDescription& printer, const Path& path,
+                  const std::vector<std::string>& material_names,
+                  const std::vector<std::vector<std::int64_t>>& mixes, int purge_steps, Writer& w) {
+  const std::size_t n = material_names.size();
+  const std::size_t k_count = mixes.size();
+  const double pitch = printer.pixel_pitch;
+  const double height = printer.layer_height;
   const double length = static_cast<double>(path.steps()) * pitch;
   const double volume = length * printer.line_width * height;
-
   w.Line(fmt::format("; fusedep {}: one layer of a mixing-printer image in {} strata", kVersion,
                      k_count));
   if (!printer.name.empty()) w.Line("; printer: " + printer.name);
@@ -700,6 +684,39 @@ std::string WriteStrataGcode(const PrinterDescription& printer, const Path& path
                          FormatUnits(mixes[k][i], printer.mix_decimals));
     w.Line(fmt::format("; stratum {}: {}", k + 1, mix));
   }
+}
+
+}  // namespace
+
+std::string WriteStrataGcode(const PrinterDescription& printer, const Path& path,
+                             const Mixtures& strata, std::span<const double> thickness,
+                             const std::vector<std::string>& material_names, GcodeFlavor flavor,
+                             int purge_steps) {
+  ValidateStrata(path, strata, thickness, material_names, flavor, purge_steps);
+  const std::size_t k_count = strata.rows();
+  const auto pixels = static_cast<std::size_t>(path.width()) * path.height();
+
+  const double pitch = printer.pixel_pitch;
+  const double height = printer.layer_height;
+  const double z_bottom = printer.origin[2] - height;
+  const double e_full = printer.FilamentPerStep();  // a bead of the full layer height
+  const double e_scale = static_cast<double>(Pow10(kEDecimals));
+  Writer w(printer, path, flavor);
+  const std::vector<Run> runs = PlanRuns(path);
+  CheckRunsOnBed(printer, w, runs);
+  // Purge line before stratum k (k >= 1): along +x below the image, two line widths apart.
+  auto purge_y = [&](std::size_t k) {
+    return printer.origin[1] - 2.0 * static_cast<double>(k) * printer.line_width;
+  };
+  if (k_count > 1 && purge_steps > 0) {
+    CheckBed(printer, printer.origin[0], purge_y(k_count - 1), "purge line");
+    CheckBed(printer, printer.origin[0] + purge_steps * pitch, purge_y(k_count - 1), "purge line");
+  }
+
+  const std::vector<std::vector<std::int64_t>> mixes = StrataMixes(strata, printer.mix_decimals);
+  const std::int64_t purge_e = std::llround(purge_steps * e_full * e_scale);
+
+  StrataHeader(printer, path, material_names, mixes, purge_steps, w);
   w.StartBlock();
 
   const bool mix_on_g1 =
