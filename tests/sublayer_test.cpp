@@ -360,6 +360,41 @@ TEST(PlanSublayers, ExactUnderTheLinearModel) {
   EXPECT_LT(TriangleArea(tri), 0.5);
 }
 
+// Weights say which pixels count: the strata enclose only the mixtures of those of weight > 0, so
+// uncounted outliers no longer widen the triangle (and still get thicknesses on the simplex).
+TEST(PlanSublayers, StrataEncloseOnlyThePixelsThatCount) {
+  const LinearMixing model(kCmy);
+  Layer layer = RandomLayer(16, 12, 5, 0.25, 0.45);  // mixtures near the centre
+  std::vector<float> weight(layer.mixtures.size(), 1.0f);
+  for (std::size_t p = 0; p < layer.mixtures.size(); p += 17) {
+    layer.mixtures[p] = {0.9, 0.05, 0.05};  // far-off outliers that are not seen
+    weight[p] = 0.0f;
+  }
+  const std::vector<double> target = layer.Targets(model);
+  const SublayerPlan all = PlanSublayers(target, layer.width, layer.height, model);
+  const SublayerPlan counted = PlanSublayers(target, layer.width, layer.height, model, weight);
+  ExpectThicknessesOnTheSimplex(counted);
+  auto area = [](const SublayerPlan& plan) {
+    std::array<SimplexPoint, 3> tri;
+    for (int i = 0; i < 3; ++i) tri[i] = {plan.strata.row(i)[1], plan.strata.row(i)[2]};
+    return TriangleArea(tri);
+  };
+  ASSERT_EQ(all.strata_count(), 3);
+  ASSERT_EQ(counted.strata_count(), 3);
+  EXPECT_LT(area(counted), 0.5 * area(all));
+  // The pixels that count are still reproduced exactly under the linear model.
+  const std::vector<double> seen = StrataAppearance(counted, StrataColors(counted, model));
+  for (std::size_t p = 0; p < weight.size(); ++p) {
+    if (weight[p] == 0) continue;
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(seen[3 * p + c], target[3 * p + c], 1e-9) << p;
+  }
+  // Uniform weights are the unweighted plan.
+  const std::vector<float> ones(weight.size(), 1.0f);
+  EXPECT_EQ(PlanSublayers(target, layer.width, layer.height, model, ones).thickness, all.thickness);
+  EXPECT_THROW(PlanSublayers(target, layer.width, layer.height, model, std::vector<float>(3, 1.0f)),
+               Error);
+}
+
 TEST(PlanSublayers, KubelkaMunkShowsTheErrorOfTheLinearAssumption) {
   const KubelkaMunk km(SublayerMaterials(DefaultMaterials()));
   const LinearMixing model(km);
