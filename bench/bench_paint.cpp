@@ -86,11 +86,6 @@ void BM_PaintReadWrite(benchmark::State& state) {
 void PaintWith(benchmark::State& state, const std::string& planner) {
   const std::string& text = SyntheticGcode();
   const GamutMap& gamut = bench::DefaultGamut();
-  static const bool registered = [] {
-    RegisterOptimalController();
-    return true;
-  }();
-  (void)registered;
   for (auto _ : state) {
     const Toolpath tp = ReadToolpath(text);
     const auto source =

@@ -54,10 +54,9 @@ Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
   const std::unique_ptr<Controller> controller = MakeController(shift ? "delay" : "naive", options);
   std::vector<std::vector<double>> deposited(crops.size());
   for (std::size_t c = 0; c < crops.size(); ++c) {
-    const Path path = Path::Serpentine(crops[c].width, crops[c].height);
-    Job job;
-    job.path = &path;
+    Job job;  // the crop's steps, already in serpentine order, each counting the same
     job.target_lab = crops[c].lab;
+    job.weight.assign(crops[c].lab.size() / 3, 1.0f);
     job.inverse = Mixtures(crops[c].inverse.size() / static_cast<std::size_t>(n), n);
     job.inverse.w = crops[c].inverse;
     job.km = &km;
