@@ -22,6 +22,7 @@ find_package(OpenMP REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(fmt REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(tinyobjloader REQUIRED)  # OBJ + MTL for paint's mesh colour source
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 
 # -Wno-restrict: GCC 12 reports false positives inside libstdc++ string code (GCC bug 105329).
@@ -68,6 +69,7 @@ foreach(layer IN LISTS FUSEDEP_LAYERS)
   endif()
 endforeach()
 target_link_libraries(fusedep_image PUBLIC PkgConfig::STB)
+target_link_libraries(fusedep_paint PUBLIC tinyobjloader::tinyobjloader)
 # The learning layer is the only one that uses LibTorch (Debian's libtorch-dev, with OpenBLAS).
 if(TARGET fusedep_learn)
   find_package(Torch REQUIRED)

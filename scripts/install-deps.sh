@@ -14,6 +14,7 @@ packages=(
   chromium                               # headless check of eval's index.html (cli_eval_test)
   clang libclang-rt-dev libomp-dev       # make fuzz / make test: libFuzzer, ASan, UBSan, OpenMP
   prusa-slicer                           # slices the test meshes headless (fusedep paint's tests)
+  libtinyobjloader-dev libnanoflann-dev  # paint's mesh colour source: OBJ/MTL, nearest point
 )
 
 missing=()

@@ -122,6 +122,28 @@ TEST_F(CliPaint, OptimalBeatsDelayBeatsNaiveOnVisibleSteps) {
   }
 }
 
+// A PrusaSlicer slice of the textured test mesh painted from the mesh itself.
+TEST_F(CliPaint, PaintsASliceOfATexturedMesh) {
+  const fs::path mesh = PaintData("tests/data/paint/textured-cylinder.obj");
+  const fs::path gcode = dir_ / "textured.gcode";
+  testing::Slice(mesh, PaintData("data/slicer/prusa-0.4mm.ini"), gcode);
+  const fs::path out = dir_ / "mesh";
+  const auto r =
+      RunFusedep("paint " + Quote(gcode.string()) + " --color " + Quote("mesh:" + mesh.string()) +
+                     " -o " + Quote(out.string()) + " --planner delay --compare naive --nozzle " +
+                     Quote(PaintData("tests/data/paint/small-nozzle.json").string()),
+                 Env());
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const char* f : {"painted.gcode", "preview.png", "metrics.json", "layers.svg"})
+    EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
+  const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
+  EXPECT_GT(m["mix_changes"].get<int>(), 4);  // four texture bands around, a cap colour on top
+  EXPECT_LT(m["de76_mean"].get<double>(), m["baselines"][0]["de76_mean"].get<double>());
+  const auto c = testing::CheckCorrespondence(
+      testing::RunGcode(ReadText(gcode), 5), testing::RunGcode(ReadText(out / "painted.gcode"), 5));
+  EXPECT_EQ(c.pieces, m["moves_added"].get<int>());
+}
+
 TEST_F(CliPaint, BadInputIsOneLineAndNoOutput) {
   const fs::path ok = Slice("box");
   struct Case {
@@ -131,7 +153,29 @@ TEST_F(CliPaint, BadInputIsOneLineAndNoOutput) {
     std::ofstream(dir_ / name) << text;
     return (dir_ / name).string();
   };
+  // Meshes beside copies of the test mesh's files: a texture that is not there, no MTL, no UVs.
+  const std::string obj = ReadText(PaintData("tests/data/paint/textured-cylinder.obj"));
+  fs::copy_file(PaintData("tests/data/paint/stripes.png"), dir_ / "stripes.png");
+  file("missing-tex.mtl", "newmtl side\nmap_Kd nothere.png\nnewmtl cap\nKd 1 0 0\n");
+  file("plain.mtl", "newmtl side\nmap_Kd stripes.png\nnewmtl cap\nKd 1 0 0\n");
+  auto with_mtl = [&](const std::string& name, const std::string& mtl) {
+    std::string text = obj;
+    const auto p = text.find("textured-cylinder.mtl");
+    text.replace(p, std::string("textured-cylinder.mtl").size(), mtl);
+    return file(name, text);
+  };
+  std::string no_uv = obj;
+  no_uv.replace(no_uv.find("textured-cylinder.mtl"), 21, "plain.mtl");
+  for (std::size_t p = 0; (p = no_uv.find("\nvt ", p)) != std::string::npos;)
+    no_uv.erase(p + 1, no_uv.find('\n', p + 1) - p);
+  for (std::size_t p = 0; (p = no_uv.find('/', p)) != std::string::npos;)
+    no_uv.erase(p, no_uv.find_first_of(" \n", p) - p);
   const std::vector<Case> cases = {
+      {ok.string(), "mesh:" + with_mtl("missing-tex.obj", "missing-tex.mtl"), "nothere.png"},
+      {ok.string(), "mesh:" + with_mtl("missing-mtl.obj", "absent.mtl"), "absent.mtl"},
+      {ok.string(), "mesh:" + file("no-uv.obj", no_uv), "no UVs"},
+      {ok.string(), "mesh:" + PaintData("tests/data/paint/textured-cylinder.obj").string(),
+       "does not match"},
       {file("nan.gcode", "M83\nG1 X1 E1\nG1 Xnan Y2 E1\n"), "gradient:z:#ff0000,#0000ff", "line 3"},
       {file("mode.gcode", "G1 X1 E1\n"), "gradient:z:#ff0000,#0000ff", "extrusion mode"},
       {file("mixed.gcode", "M82\nG1 X1 E1\nM83\nG1 X2 E1\n"), "gradient:z:#ff0000,#0000ff",

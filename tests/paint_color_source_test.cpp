@@ -99,7 +99,8 @@ TEST(PaintColorSource, BadSpecsNameTheProblem) {
   EXPECT_NE(error("gradient:0,0,0:#ff0000,#000000").find("zero"), std::string::npos);
   EXPECT_NE(error("gradient:1,x,0:#ff0000,#000000").find("three numbers"), std::string::npos);
   EXPECT_NE(error("image:/no/such.png").find("/no/such.png"), std::string::npos);
-  EXPECT_NE(error("mesh:a.obj").find("unknown colour source"), std::string::npos);
+  EXPECT_NE(error("texture:a.obj").find("unknown colour source"), std::string::npos);
+  EXPECT_NE(error("mesh:/no/such.obj").find("/no/such.obj: no such mesh file"), std::string::npos);
 }
 
 }  // namespace

@@ -47,8 +47,32 @@ std::vector<std::string> SplitList(const std::string& s) {
   return out;
 }
 
+// The bars of the paint's long stages (reading, resampling, planning, writing), one at a time.
+// Reading gets a bar only when it reports before the end (files of more than 64 k lines), so
+// that an error in a later check stays the only line of a short run.
+class PaintBars {
+ public:
+  void operator()(const std::string& stage, double fraction) {
+    if (stage != stage_) {
+      bar_.reset();
+      stage_ = stage;
+      if ((stage == "read" && fraction < 1) || stage == "resample" || stage == "write" ||
+          stage.find("planner") != std::string::npos)
+        bar_ = std::make_unique<ProgressBar>(stage, 1.0, "");
+    }
+    if (bar_) bar_->Update(fraction);
+  }
+  void Finish() { bar_.reset(); }
+
+ private:
+  std::unique_ptr<ProgressBar> bar_;
+  std::string stage_;
+};
+
 void RunPaint(const PaintArgs& a) {
-  const Toolpath toolpath = LoadToolpath(a.gcode);
+  PaintBars bars;
+  const Toolpath toolpath = LoadToolpath(a.gcode, [&](double f) { bars("read", f); });
+  bars.Finish();
   const auto source = MakeColorSource(a.color, ObjectBox(toolpath));
   const Materials materials = LoadMaterialsOption(a.common);
   const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
@@ -74,19 +98,9 @@ void RunPaint(const PaintArgs& a) {
     MakeController(p, s.controller);  // an unknown planner fails before the work
   const GamutMap gamut = LoadGamut(materials, a.common);
 
-  std::unique_ptr<ProgressBar> bar;
-  std::string stage_now;
   const PaintResult r = Paint(toolpath, *source, gamut, materials.Names(), nozzle, s,
-                              [&](const std::string& stage, double f) {
-                                if (stage != stage_now) {
-                                  bar.reset();
-                                  stage_now = stage;
-                                  if (stage.find("planner") != std::string::npos)
-                                    bar = std::make_unique<ProgressBar>(stage, 1.0, "");
-                                }
-                                if (bar) bar->Update(f);
-                              });
-  bar.reset();
+                              [&](const std::string& stage, double f) { bars(stage, f); });
+  bars.Finish();
 
   const fs::path dir = a.output;
   std::error_code ignored;
@@ -117,9 +131,10 @@ void RegisterPaintCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "paint", "Colour a sliced object: plan the mix along a slicer's G-code and write it back");
   cmd->add_option("MODEL", args->gcode, "G-code from PrusaSlicer, OrcaSlicer or Cura")->required();
-  cmd->add_option("--color", args->color,
-                  "Colour source: gradient:z:C1,C2[,..], gradient:DX,DY,DZ:C1,C2[,..] or "
-                  "image:FILE[:-y|+y|-x|+x|+z|-z|cylinder] (docs/paint.md)")
+  cmd->add_option(
+         "--color", args->color,
+         "Colour source: gradient:z:C1,C2[,..], gradient:DX,DY,DZ:C1,C2[,..] or "
+         "image:FILE[:-y|+y|-x|+x|+z|-z|cylinder] or mesh:FILE.obj[:DX,DY,DZ] (docs/paint.md)")
       ->required();
   cmd->add_option("-o,--output", args->output, "Output folder")->required()->check(NonEmptyPath());
   cmd->add_option("--planner", args->planner, "optimal, delay, naive or learned")

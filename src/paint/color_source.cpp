@@ -10,6 +10,7 @@
 
 #include "color/color_space.h"
 #include "image/image.h"
+#include "paint/mesh_source.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -192,9 +193,11 @@ std::unique_ptr<ColorSource> MakeColorSource(const std::string& spec, const Box&
     if (file.empty()) throw Error(fmt::format("--color {}: no image file given", spec));
     return std::make_unique<Projected>(LoadImage(file), view, box);
   }
+  if (kind == "mesh") return MakeMeshSource(rest, box, spec);
   throw Error(
       fmt::format("--color {}: unknown colour source '{}' (valid: gradient:z:C1,C2, "
-                  "gradient:DX,DY,DZ:C1,C2, image:FILE[:-y|+y|-x|+x|+z|-z|cylinder])",
+                  "gradient:DX,DY,DZ:C1,C2, image:FILE[:-y|+y|-x|+x|+z|-z|cylinder], "
+                  "mesh:FILE.obj[:DX,DY,DZ])",
                   spec, kind));
 }
 

@@ -8,6 +8,9 @@
 //   image:FILE[:VIEW]                an image projected onto the object; VIEW is where it is
 //                                    projected from: -y (the front, default), +y, -x, +x, +z
 //                                    (the top), -z, or cylinder
+//   mesh:FILE.obj[:DX,DY,DZ]         a textured mesh (OBJ + MTL + image): the colour of the
+//                                    nearest surface point (mesh_source.h); DX,DY,DZ (mm) places
+//                                    it, else it is centred on the object and put on the bed
 // Colours are hex sRGB, "#rrggbb" or "rrggbb". Planar projections stretch the image over the
 // object's bounding box as seen from VIEW (image right and down are, from -y: +x and -z; +y: -x,
 // -z; -x: -y, -z; +x: +y, -z; +z: +x, -y; -z: -x, -y) and colour every point by the image pixel
@@ -36,7 +39,7 @@ class ColorSource {
 };
 
 // Parses a spec (above) for an object with bounding box `box`. Throws Error naming the problem
-// (unknown kind or view, bad colour, an unreadable image).
+// (unknown kind or view, bad colour, an unreadable image or mesh, a mesh that does not fit).
 std::unique_ptr<ColorSource> MakeColorSource(const std::string& spec, const Box& box);
 
 }  // namespace fusedep

@@ -172,7 +172,8 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   const double area =
       0.25 * std::numbers::pi * settings.filament_diameter * settings.filament_diameter;
   report("resample", 0);
-  PaintSteps steps = Resample(path, area, settings.step_volume, settings.visibility, source);
+  PaintSteps steps = Resample(path, area, settings.step_volume, settings.visibility, source,
+                              [&](double f) { report("resample", f); });
   report("gamut", 0);
   GamutMapped mapped = MapTargets(steps, gamut, settings.threads);
   std::vector<float> target_srgb = mapped.srgb;
@@ -203,7 +204,7 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   wo.header = Header(material_names, nozzle, step_nozzle, settings, steps.count);
   PaintWriteStats stats;
   r.gcode = WritePaintedGcode(path, steps.cumulative, settings.step_volume, scores[0].commands, wo,
-                              &stats);
+                              &stats, [&](double f) { report("write", f); });
   report("preview", 0);
   const auto view = source.View();
   r.preview = RenderPreview(path, steps, {view, {-0.6, -0.8, 0.55}},

@@ -255,7 +255,8 @@ bool HoldsCommand(std::string_view line) {
 
 std::string WritePaintedGcode(const Toolpath& path, const std::vector<double>& cumulative,
                               double step_volume, const Mixtures& commands,
-                              const PaintWriterOptions& options, PaintWriteStats* stats_out) {
+                              const PaintWriterOptions& options, PaintWriteStats* stats_out,
+                              const FractionFn& progress) {
   const auto steps =
       static_cast<std::size_t>(std::max(1.0, std::ceil(cumulative.back() / step_volume)));
   ValidateCommands(commands, steps, options);
@@ -282,7 +283,10 @@ std::string WritePaintedGcode(const Toolpath& path, const std::vector<double>& c
       out += line;
       out += '\n';
     }
+    if (progress && i > 0 && (i & 0xffff) == 0)
+      progress(static_cast<double>(i) / static_cast<double>(path.lines()));
   }
+  if (progress) progress(1.0);
   if (!header_done) out += options.header;
   if (stats_out) *stats_out = stats;
   return out;

@@ -52,6 +52,7 @@ struct PaintWriteStats {
 // are empty or more than Marlin's channels, or the options are out of range.
 std::string WritePaintedGcode(const Toolpath& path, const std::vector<double>& cumulative,
                               double step_volume, const Mixtures& commands,
-                              const PaintWriterOptions& options, PaintWriteStats* stats = nullptr);
+                              const PaintWriterOptions& options, PaintWriteStats* stats = nullptr,
+                              const FractionFn& progress = {});
 
 }  // namespace fusedep

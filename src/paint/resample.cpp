@@ -64,7 +64,8 @@ Box ObjectBox(const Toolpath& path) {
 }
 
 PaintSteps Resample(const Toolpath& path, double filament_area, double step_volume,
-                    const Visibility& visibility, const ColorSource& source) {
+                    const Visibility& visibility, const ColorSource& source,
+                    const FractionFn& progress) {
   PaintSteps s;
   s.step_volume = step_volume;
   s.box = ObjectBox(path);
@@ -83,8 +84,14 @@ PaintSteps Resample(const Toolpath& path, double filament_area, double step_volu
   s.layer.assign(t_count, -1);
   std::vector<double> volume(t_count, 0.0), color_weight(t_count, 0.0), best(t_count, -1.0);
   std::vector<double> rgb(t_count * 3, 0.0);
+  const double moves = static_cast<double>(std::max<std::size_t>(path.moves.size(), 1));
+  std::size_t reported = 0;
   ForEachPiece(path, s.cumulative, step_volume,
                [&](std::int64_t step, std::size_t k, double v0, double v1) {
+                 if (progress && k >= reported + 0x4000) {
+                   reported = k;
+                   progress(static_cast<double>(k) / moves);
+                 }
                  const auto t = static_cast<std::size_t>(std::min(step, s.count - 1));
                  const ToolpathMove& m = path.moves[k];
                  const double w = visibility[m.feature];
@@ -108,6 +115,7 @@ PaintSteps Resample(const Toolpath& path, double filament_area, double step_volu
       s.linear_rgb[t * 3 + i] =
           color_weight[t] > 0 ? static_cast<float>(rgb[t * 3 + i] / color_weight[t]) : 0.0f;
   }
+  if (progress) progress(1.0);
   return s;
 }
 

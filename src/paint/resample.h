@@ -54,7 +54,9 @@ struct PaintSteps {
 Box ObjectBox(const Toolpath& path);
 
 // Resamples. Throws Error when the toolpath deposits nothing or needs more than kMaxPaintSteps.
+// `progress` (may be empty) gets the fraction of the moves done.
 PaintSteps Resample(const Toolpath& path, double filament_area, double step_volume,
-                    const Visibility& visibility, const ColorSource& source);
+                    const Visibility& visibility, const ColorSource& source,
+                    const FractionFn& progress = {});
 
 }  // namespace fusedep

@@ -331,7 +331,7 @@ std::string_view Toolpath::Line(std::int64_t i) const {
   return std::string_view(text).substr(a, b - a);
 }
 
-Toolpath ReadToolpath(std::string text) {
+Toolpath ReadToolpath(std::string text, const FractionFn& progress) {
   Toolpath tp;
   tp.text = std::move(text);
   GcodeInterpreter in([&tp](const ToolpathMove& m) { tp.moves.push_back(m); });
@@ -346,17 +346,20 @@ Toolpath ReadToolpath(std::string text) {
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
     in.Feed(line);
     start = nl + 1;
+    if (progress && (tp.line_start.size() & 0xffff) == 0)
+      progress(static_cast<double>(start) / static_cast<double>(all.size()));
   }
+  if (progress) progress(1.0);
   tp.line_start.push_back(start);  // where a next line would start
   tp.layer_z = in.layer_z();
   tp.relative_e = in.relative_e();
   return tp;
 }
 
-Toolpath LoadToolpath(const std::string& path) {
+Toolpath LoadToolpath(const std::string& path, const FractionFn& progress) {
   std::string text = ReadFile(path, kMaxGcodeBytes);
   try {
-    return ReadToolpath(std::move(text));
+    return ReadToolpath(std::move(text), progress);
   } catch (const Error& e) {
     throw Error(fmt::format("{}: {}", path, e.what()));
   }

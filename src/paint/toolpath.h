@@ -125,9 +125,13 @@ struct Toolpath {
   std::int64_t lines() const { return static_cast<std::int64_t>(line_start.size()) - 1; }
 };
 
-// Reads G-code text (e.g. a file's bytes): every line through a GcodeInterpreter.
-Toolpath ReadToolpath(std::string text);
+// Reports a long step's progress: the fraction done in [0, 1] (a few hundred calls at most).
+using FractionFn = std::function<void(double fraction)>;
+
+// Reads G-code text (e.g. a file's bytes): every line through a GcodeInterpreter. `progress`
+// (may be empty) gets the fraction of the text read.
+Toolpath ReadToolpath(std::string text, const FractionFn& progress = {});
 // Reads a file (at most kMaxGcodeBytes); errors name the file.
-Toolpath LoadToolpath(const std::string& path);
+Toolpath LoadToolpath(const std::string& path, const FractionFn& progress = {});
 
 }  // namespace fusedep

@@ -1,0 +1,110 @@
+// A textured mesh as a colour source: every point takes the colour of the nearest point of the
+// mesh's surface (`fusedep paint --color mesh:MODEL.obj[:DX,DY,DZ]`, docs/paint.md).
+//
+// Loading (tinyobjloader): an OBJ with its MTL library (`mtllib`, found beside the OBJ), faces
+// triangulated. Units are mm. Every face needs a material (`usemtl`); a material's colour is its
+// diffuse texture `map_Kd` (PNG or JPEG, path relative to the MTL's folder) when it has one, else
+// its `Kd` (read as linear RGB). Kd is not multiplied into a texture.
+//
+// Texture lookup: the surface point's UV is the barycentric interpolation of its triangle's
+// corner UVs; u runs right and v up (OBJ's convention: v = 0 is the image's bottom row). UVs
+// outside [0, 1] wrap (repeat), as renderers tile them; samples are bilinear in linear light
+// between pixel centres, wrapping across the image's edges too.
+//
+// Nearest surface point (nanoflann): a k-d tree over sample points of the triangles (each
+// triangle cut into k x k similar pieces so that no piece's centroid is farther than r from any
+// point of its piece); the triangle of the nearest sample gives an exact distance d, and every
+// triangle that could be nearer has a sample within d + r, so the exact point-triangle distance
+// over those candidates is the exact nearest point.
+//
+// Placement: the mesh is moved into machine coordinates by an offset (mesh + offset = machine).
+// Without one given, the mesh's bounding box is centred on the G-code object's in x and y and its
+// bottom put on the bed (z = 0), as a slicer places an object. Either way the sizes must match
+// (kMeshFitTolerance): x and y sizes (the G-code's extrusion centre lines lie about half a line
+// width inside the surface), and the mesh's top against the G-code's top layer.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "paint/color_source.h"
+
+namespace fusedep {
+
+// A size may differ by the larger of 1 mm and 2 % of the size.
+inline constexpr double kMeshFitAbsolute = 1.0;   // mm
+inline constexpr double kMeshFitRelative = 0.02;  // of the larger size
+// The most triangles and index samples a mesh may have.
+inline constexpr std::int64_t kMaxMeshTriangles = 20'000'000;
+
+struct MeshMaterial {
+  std::string name;
+  std::array<double, 3> kd{1, 1, 1};  // linear RGB
+  int texture = -1;                   // index into TexturedMesh::textures, -1: Kd only
+};
+
+struct MeshTexture {
+  int width = 0, height = 0;
+  std::vector<float> linear;  // width x height x 3, linear RGB, row 0 at the top
+};
+
+struct TexturedMesh {
+  std::vector<std::array<double, 3>> vertices;     // mm
+  std::vector<std::array<std::int32_t, 3>> faces;  // vertex indices
+  std::vector<std::array<double, 6>> face_uv;      // u0 v0 u1 v1 u2 v2 (unused without texture)
+  std::vector<std::int32_t> face_material;         // index into materials
+  std::vector<MeshMaterial> materials;
+  std::vector<MeshTexture> textures;
+};
+
+// Reads an OBJ, its MTL and textures. Throws Error (one line, naming the file) for a missing or
+// unreadable OBJ, MTL or texture, a face without a material, a textured face without UVs, or no
+// faces.
+TexturedMesh LoadTexturedMesh(const std::string& obj_path);
+
+// Exact closest point of triangle (a, b, c) to p, with its barycentric coordinates (of a, b, c).
+struct TrianglePoint {
+  std::array<double, 3> point{};
+  std::array<double, 3> bary{};
+  double distance2 = 0;
+};
+TrianglePoint ClosestPointOnTriangle(const std::array<double, 3>& p, const std::array<double, 3>& a,
+                                     const std::array<double, 3>& b,
+                                     const std::array<double, 3>& c);
+
+// The nearest surface point of a mesh to query points.
+class MeshNearest {
+ public:
+  explicit MeshNearest(const TexturedMesh& mesh);  // the mesh must outlive it
+  ~MeshNearest();
+  struct Hit {
+    std::int32_t face = -1;
+    TrianglePoint at;
+  };
+  Hit Nearest(const std::array<double, 3>& p) const;
+
+ private:
+  struct Index;
+  std::unique_ptr<Index> index_;
+};
+
+// The colour of a mesh at a surface point: its material's texture at the interpolated UV, or Kd.
+std::array<double, 3> MeshColor(const TexturedMesh& mesh, std::int32_t face,
+                                const std::array<double, 3>& bary);
+// Bilinear texture sample at (u, v), wrapping (u right, v up).
+std::array<double, 3> SampleTexture(const MeshTexture& t, double u, double v);
+
+// The offset that places the mesh on the G-code object's box (see above), `offset` when given.
+// Throws Error when the sizes do not match, naming both.
+std::array<double, 3> FitMesh(const TexturedMesh& mesh, const Box& object,
+                              const std::optional<std::array<double, 3>>& offset,
+                              const std::string& name);
+
+// The colour source of spec "mesh:FILE[:DX,DY,DZ]" (the part after "mesh:").
+std::unique_ptr<ColorSource> MakeMeshSource(const std::string& spec_rest, const Box& object,
+                                            const std::string& spec);
+
+}  // namespace fusedep

@@ -1,0 +1,210 @@
+// The textured-mesh colour source: exact nearest surface point (against brute force), barycentric
+// UV interpolation and texture lookup (against hand-computed values), Kd-only materials,
+// placement on the G-code's box, and the loader's errors.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "color/color_space.h"
+#include "paint/color_source.h"
+#include "paint/mesh_source.h"
+#include "support/painted_gcode.h"
+#include "support/temp_dir.h"
+#include "util/error.h"
+
+namespace fusedep {
+namespace {
+
+namespace fs = std::filesystem;
+using Vec = std::array<double, 3>;
+
+std::string MeshPath() {
+  return testing::PaintData("tests/data/paint/textured-cylinder.obj").string();
+}
+
+double Dist2(const Vec& a, const Vec& b) {
+  return (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+         (a[2] - b[2]) * (a[2] - b[2]);
+}
+
+TEST(PaintMeshSource, ClosestPointOnATriangleIsNoFartherThanAnyPointOfIt) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-3, 3);
+  for (int trial = 0; trial < 200; ++trial) {
+    const Vec a{u(rng), u(rng), u(rng)}, b{u(rng), u(rng), u(rng)}, c{u(rng), u(rng), u(rng)};
+    const Vec p{u(rng), u(rng), u(rng)};
+    const TrianglePoint got = ClosestPointOnTriangle(p, a, b, c);
+    EXPECT_NEAR(got.bary[0] + got.bary[1] + got.bary[2], 1.0, 1e-12);
+    for (double w : got.bary) EXPECT_GE(w, -1e-12);
+    double grid_min = 1e300;
+    constexpr int kN = 80;
+    for (int i = 0; i <= kN; ++i)
+      for (int j = 0; i + j <= kN; ++j) {
+        const double s = double(i) / kN, t = double(j) / kN;
+        const Vec q{a[0] + s * (b[0] - a[0]) + t * (c[0] - a[0]),
+                    a[1] + s * (b[1] - a[1]) + t * (c[1] - a[1]),
+                    a[2] + s * (b[2] - a[2]) + t * (c[2] - a[2])};
+        grid_min = std::min(grid_min, Dist2(p, q));
+      }
+    EXPECT_LE(got.distance2, grid_min + 1e-12);
+    // The grid is within 6 / 80 of every point of the triangle (edges at most ~10.4 long).
+    EXPECT_GE(std::sqrt(got.distance2), std::sqrt(grid_min) - 0.14);
+  }
+}
+
+// Brute force over every triangle against the k-d tree, on random points around a mesh.
+void CheckAgainstBruteForce(const TexturedMesh& mesh, const Vec& lo, const Vec& hi, int points) {
+  const MeshNearest nearest(mesh);
+  std::mt19937 rng(11);
+  for (int n = 0; n < points; ++n) {
+    Vec p{};
+    for (int i = 0; i < 3; ++i) p[i] = std::uniform_real_distribution<double>(lo[i], hi[i])(rng);
+    double best = 1e300;
+    for (const auto& f : mesh.faces)
+      best = std::min(best, ClosestPointOnTriangle(p, mesh.vertices[f[0]], mesh.vertices[f[1]],
+                                                   mesh.vertices[f[2]])
+                                .distance2);
+    const MeshNearest::Hit hit = nearest.Nearest(p);
+    ASSERT_GE(hit.face, 0);
+    EXPECT_NEAR(hit.at.distance2, best, 1e-9 * (1 + best)) << n;
+    EXPECT_NEAR(Dist2(hit.at.point, p), hit.at.distance2, 1e-9 * (1 + best));
+  }
+}
+
+TEST(PaintMeshSource, NearestSurfacePointMatchesBruteForceOnTheTestMesh) {
+  const TexturedMesh mesh = LoadTexturedMesh(MeshPath());
+  EXPECT_EQ(mesh.faces.size(), 24u * 3 * 2 + 2 * 24);
+  CheckAgainstBruteForce(mesh, {-14, -14, -3}, {14, 14, 15}, 2000);
+}
+
+TEST(PaintMeshSource, NearestSurfacePointMatchesBruteForceOnTrianglesOfEverySize) {
+  // A soup of triangles from 0.01 mm to 40 mm: a few large ones among many small ones is where a
+  // search by centroid alone goes wrong.
+  TexturedMesh mesh;
+  mesh.materials.push_back({"m", {1, 1, 1}, -1});
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> pos(-20, 20), unit(-1, 1);
+  for (int f = 0; f < 400; ++f) {
+    const double size =
+        f % 50 == 0 ? 40 : std::pow(10.0, std::uniform_real_distribution<double>(-2, 0.5)(rng));
+    const Vec c{pos(rng), pos(rng), pos(rng)};
+    std::array<std::int32_t, 3> face{};
+    for (int k = 0; k < 3; ++k) {
+      face[k] = static_cast<std::int32_t>(mesh.vertices.size());
+      mesh.vertices.push_back(
+          {c[0] + size * unit(rng), c[1] + size * unit(rng), c[2] + size * unit(rng)});
+    }
+    mesh.faces.push_back(face);
+    mesh.face_uv.push_back({});
+    mesh.face_material.push_back(0);
+  }
+  CheckAgainstBruteForce(mesh, {-30, -30, -30}, {30, 30, 30}, 1000);
+}
+
+TEST(PaintMeshSource, UvInterpolationAndTextureLookupMatchHandComputedValues) {
+  const TexturedMesh mesh = LoadTexturedMesh(MeshPath());
+  ASSERT_EQ(mesh.textures.size(), 1u);
+  ASSERT_EQ(mesh.textures[0].width, 8);
+  // Face 0 joins side vertices (ring 0, segment 0), (ring 0, segment 1), (ring 1, segment 1),
+  // with UVs (0, 0), (1/24, 0), (1/24, 1/3). At barycentric (0.2, 0.3, 0.5): u = 0.8 / 24 = 1/30,
+  // v = 0.5 / 3 = 1/6. The texture's x = u * 8 - 0.5 = -0.2333: between pixel 7 (green, weight
+  // 0.2333) and pixel 0 (red, 0.7667), wrapping; both rows around y = (1 - v) * 4 - 0.5 = 2.83
+  // are the same colour.
+  const double wg = 0.5 - 8.0 / 30, wr = 1 - wg;
+  auto lin = [](int c) { return color::SrgbToLinear(c / 255.0); };
+  const Vec red{lin(230), lin(30), lin(30)}, green{lin(30), lin(170), lin(70)};
+  const Vec got = MeshColor(mesh, 0, {0.2, 0.3, 0.5});
+  // 1e-5: the OBJ holds the UVs to 6 decimals (1/24 as 0.041667).
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(got[i], wr * red[i] + wg * green[i], 1e-5) << i;
+  // At a pixel centre the texture gives that pixel; v up: pixel row 3 (the bottom) is v = 1/8.
+  const Vec blue = SampleTexture(mesh.textures[0], 5.0 / 8, 1.0 / 8);
+  EXPECT_NEAR(blue[2], lin(230), 1e-6);
+  EXPECT_NEAR(blue[0], lin(30), 1e-6);
+  // Wrapping: u + 1 and v - 2 are the same point of the image.
+  const Vec a = SampleTexture(mesh.textures[0], 0.3, 0.7),
+            b = SampleTexture(mesh.textures[0], 1.3, -1.3);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(a[i], b[i], 1e-6);
+}
+
+TEST(PaintMeshSource, AMaterialWithOnlyKdGivesKd) {
+  const TexturedMesh mesh = LoadTexturedMesh(MeshPath());
+  const MeshNearest nearest(mesh);
+  const auto hit = nearest.Nearest({1, 2, 12.3});  // above the top cap
+  const Vec c = MeshColor(mesh, hit.face, hit.at.bary);
+  EXPECT_NEAR(c[0], 0.5, 1e-6);
+  EXPECT_NEAR(c[1], 0.25, 1e-6);
+  EXPECT_NEAR(c[2], 0.125, 1e-6);
+}
+
+TEST(PaintMeshSource, PlacementCentresInXyPutsTheBottomOnTheBedAndChecksSizes) {
+  const TexturedMesh mesh = LoadTexturedMesh(MeshPath());
+  // A slice of the cylinder at (100, 80): extrusion centre lines 0.2 mm inside, layers 0.2 to 12.
+  const Box gcode{{90.2, 70.2, 0.2}, {109.8, 89.8, 12.0}};
+  const Vec off = FitMesh(mesh, gcode, std::nullopt, "m.obj");
+  EXPECT_NEAR(off[0], 100, 1e-9);
+  EXPECT_NEAR(off[1], 80, 1e-9);
+  EXPECT_NEAR(off[2], 0, 1e-9);
+  EXPECT_NO_THROW(FitMesh(mesh, gcode, Vec{100.3, 79.8, 0}, "m.obj"));
+  auto error = [&](const Box& box, std::optional<Vec> o) {
+    try {
+      FitMesh(mesh, box, o, "m.obj");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error({{90, 70, 0.2}, {115, 89.8, 12}}, std::nullopt).find("does not match"),
+            std::string::npos);  // 5 mm wider
+  EXPECT_NE(error({{90.2, 70.2, 0.2}, {109.8, 89.8, 20}}, std::nullopt).find("top"),
+            std::string::npos);                                                     // 8 mm taller
+  EXPECT_NE(error(gcode, Vec{0, 0, 0}).find("does not match"), std::string::npos);  // misplaced
+}
+
+class PaintMeshErrors : public ::testing::Test {
+ protected:
+  std::string Write(const std::string& name, const std::string& text) {
+    std::ofstream(dir_ / name) << text;
+    return (dir_ / name).string();
+  }
+  std::string Error(const std::string& obj) {
+    try {
+      LoadTexturedMesh(obj);
+    } catch (const fusedep::Error& e) {
+      return e.what();
+    }
+    return "";
+  }
+  testing::TempDir dir_;
+};
+
+TEST_F(PaintMeshErrors, MissingFilesAndMissingUvsAreOneLineErrors) {
+  const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n";
+  Write("tex.mtl", "newmtl t\nKd 1 1 1\nmap_Kd missing.png\n");
+  const std::string no_texture =
+      Write("a.obj", "mtllib tex.mtl\n" + tri + "usemtl t\nf 1/1 2/2 3/3\n");
+  EXPECT_NE(Error(no_texture).find("missing.png"), std::string::npos) << Error(no_texture);
+  const std::string no_mtl = Write("b.obj", "mtllib absent.mtl\n" + tri + "usemtl t\nf 1 2 3\n");
+  EXPECT_NE(Error(no_mtl).find("MTL"), std::string::npos) << Error(no_mtl);
+  EXPECT_NE(Error(no_mtl).find("absent.mtl"), std::string::npos) << Error(no_mtl);
+  const std::string no_lib = Write("c.obj", tri + "f 1 2 3\n");
+  EXPECT_NE(Error(no_lib).find("mtllib"), std::string::npos) << Error(no_lib);
+  fs::copy_file(testing::PaintData("tests/data/paint/stripes.png"), dir_ / "stripes.png");
+  Write("s.mtl", "newmtl t\nKd 1 1 1\nmap_Kd stripes.png\n");
+  const std::string no_uv = Write("d.obj", "mtllib s.mtl\n" + tri + "usemtl t\nf 1 2 3\n");
+  EXPECT_NE(Error(no_uv).find("no UVs"), std::string::npos) << Error(no_uv);
+  const std::string no_usemtl = Write("e.obj", "mtllib s.mtl\n" + tri + "f 1/1 2/2 3/3\n");
+  EXPECT_NE(Error(no_usemtl).find("no material"), std::string::npos) << Error(no_usemtl);
+  EXPECT_NE(Error((dir_ / "none.obj").string()).find("none.obj"), std::string::npos);
+  for (const std::string& obj : {no_texture, no_mtl, no_lib, no_uv, no_usemtl})
+    EXPECT_EQ(Error(obj).find('\n'), std::string::npos) << Error(obj);
+  // Through the colour source spec: a good mesh loads (with an offset) and colours a point.
+  const Box box{{-9.8, -9.8, 0.2}, {9.8, 9.8, 12}};
+  const auto s = MakeColorSource("mesh:" + MeshPath() + ":0,0,0", box);
+  EXPECT_NEAR(s->At({0, 0, 12.5})[0], 0.5, 1e-6);
+}
+
+}  // namespace
+}  // namespace fusedep
