@@ -80,8 +80,12 @@ void ReadFaces(const tinyobj::ObjReader& reader, const std::string& name, Textur
       for (int k = 0; k < 3; ++k) {
         const tinyobj::index_t& i = idx[f * 3 + static_cast<std::size_t>(k)];
         face[k] = i.vertex_index;
+        if (i.vertex_index < 0 || static_cast<std::size_t>(i.vertex_index) >= mesh.vertices.size())
+          throw Error(fmt::format("{}: face {} names a vertex that is not there", name,
+                                  mesh.faces.size() + 1));
         if (textured) {
-          if (i.texcoord_index < 0)
+          if (i.texcoord_index < 0 ||
+              2 * static_cast<std::size_t>(i.texcoord_index) + 1 >= attrib.texcoords.size())
             throw Error(fmt::format(
                 "{}: face {} uses the texture of material '{}' but has no UVs (vt)", name,
                 mesh.faces.size() + 1, mesh.materials[static_cast<std::size_t>(material)].name));
