@@ -11,6 +11,7 @@
 #include "eval/metrics.h"
 #include "fusedep/version.h"
 #include "util/error.h"
+#include "util/json.h"
 #include "util/text.h"
 
 namespace fusedep {
@@ -27,17 +28,8 @@ std::vector<float> ToUnitFloat(const Image& img) {
   return out;
 }
 
-nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
-
-nlohmann::json ScoresJson(const Scores& s) {
-  return {{"psnr", Number(s.psnr)},
-          {"ssim", Number(s.ssim)},
-          {"de76", Number(s.de76)},
-          {"de2000", Number(s.de2000)}};
-}
-
 nlohmann::json StatJson(const Stat& s) {
-  return {{"mean", Number(s.mean)}, {"std", Number(s.std)}, {"n", s.n}};
+  return {{"mean", FiniteOrNull(s.mean)}, {"std", FiniteOrNull(s.std)}, {"n", s.n}};
 }
 
 // A number for a table cell, or an en dash when there is none.
@@ -86,6 +78,13 @@ figcaption { color: #555; font-size: 0.92em; }
 )";
 
 }  // namespace
+
+nlohmann::json ScoresJson(const Scores& s) {
+  return {{"psnr", FiniteOrNull(s.psnr)},
+          {"ssim", FiniteOrNull(s.ssim)},
+          {"de76", FiniteOrNull(s.de76)},
+          {"de2000", FiniteOrNull(s.de2000)}};
+}
 
 Scores ScoreImages(const Image& target, const Image& print) {
   if (target.width != print.width || target.height != print.height)

@@ -35,6 +35,8 @@ struct Scores {
 // Scores `print` against `target`, both 8-bit sRGB divided by 255 (eval/metrics.h): exactly how
 // `fusedep print` scores target.png against print.png. Throws Error if the sizes differ.
 Scores ScoreImages(const Image& target, const Image& print);
+// {"psnr", "ssim", "de76", "de2000"}, each null where it is not finite.
+nlohmann::json ScoresJson(const Scores& s);
 
 // Mean and sample standard deviation of the finite values of a sample (see above).
 struct Stat {

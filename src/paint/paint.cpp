@@ -13,16 +13,13 @@
 #include "image/image.h"
 #include "paint/preview.h"
 #include "print/nozzle.h"
+#include "util/clock.h"
 #include "util/error.h"
+#include "util/json.h"
 
 namespace fusedep {
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
 
 // The targets gamut-mapped in one image of at most 4096 px a row (GamutMap::Map is parallel).
 GamutMapped MapTargets(const PaintSteps& steps, const GamutMap& gamut, int threads) {
@@ -64,14 +61,12 @@ double PrintSeconds(const Toolpath& path) {
   return s;
 }
 
-nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
-
 nlohmann::json ScoreJson(const PaintScore& s) {
   return {{"planner", s.planner},
-          {"de76_mean", Number(s.de76_mean)},
-          {"de76_p95", Number(s.de76_p95)},
-          {"de2000_mean", Number(s.de2000_mean)},
-          {"de2000_p95", Number(s.de2000_p95)},
+          {"de76_mean", FiniteOrNull(s.de76_mean)},
+          {"de76_p95", FiniteOrNull(s.de76_p95)},
+          {"de2000_mean", FiniteOrNull(s.de2000_mean)},
+          {"de2000_p95", FiniteOrNull(s.de2000_p95)},
           {"plan_seconds", s.plan_seconds}};
 }
 
@@ -189,7 +184,7 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
     const auto t0 = Clock::now();
     Mixtures u = PlanPaintJob(job, *controller,
                               [&](double f, const std::string&) { report(name + " planner", f); });
-    const double plan_seconds = Seconds(t0);
+    const double plan_seconds = SecondsSince(t0);
     scores.push_back(ScorePlan(job, steps, std::move(u), name, layers));
     scores.back().plan_seconds = plan_seconds;
   }
@@ -234,7 +229,7 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   nlohmann::json base = nlohmann::json::array();
   for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
   j["baselines"] = base;
-  j["seconds"] = Seconds(started);
+  j["seconds"] = SecondsSince(started);
   return r;
 }
 

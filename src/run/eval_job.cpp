@@ -20,6 +20,7 @@
 #include "print/printer.h"
 #include "print/simulate.h"
 #include "run/pipeline.h"
+#include "util/clock.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
@@ -28,11 +29,6 @@ namespace fusedep::run {
 namespace {
 
 namespace fs = std::filesystem;
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
 
 std::string Trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t");
@@ -220,7 +216,7 @@ ControllerRun PrintOne(const EvalContext& ctx, const EvalPlanner& c, const Prepa
     run.purges = p.plan.strata->plan.purges();
   }
   print = std::move(p.print);
-  run.seconds = Seconds(start);  // the CMY score below is not part of the planner's time
+  run.seconds = SecondsSince(start);  // the CMY score below is not part of the planner's time
   if (cmy_target) run.cmy_scores = ScoreImages(*cmy_target, print);
   return run;
 }

@@ -11,29 +11,16 @@
 #include "color/delta_e.h"
 #include "control/image_job.h"
 #include "print/simulate.h"
+#include "util/clock.h"
+#include "util/json.h"
 
 namespace fusedep::run {
 namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
-nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
 // The three values of pixel p of a raster (pixels x 3).
 template <class T>
 color::Vec3<double> PixelAt(const std::vector<T>& raster, std::size_t p) {
   return {raster[3 * p], raster[3 * p + 1], raster[3 * p + 2]};
-}
-
-nlohmann::json ScoresJson(const Scores& s) {
-  return {{"psnr", Number(s.psnr)},
-          {"ssim", Number(s.ssim)},
-          {"de76", Number(s.de76)},
-          {"de2000", Number(s.de2000)}};
 }
 
 // The strata superposed, each seen through the ones above it (linear sRGB, raster order).
@@ -96,7 +83,7 @@ PrintedTarget PrintTarget(const PreparedTarget& t, Planner& planner,
   PrintedTarget p;
   auto since = Clock::now();
   p.plan = planner.PlanPrint({&t.job, &t.image, progress});
-  p.plan_seconds = Seconds(since);
+  p.plan_seconds = SecondsSince(since);
   since = Clock::now();
   if (p.plan.strata) {
     const std::vector<double> seen = RenderStrata(*p.plan.strata);
@@ -104,16 +91,16 @@ PrintedTarget PrintTarget(const PreparedTarget& t, Planner& planner,
     for (std::size_t i = 0; i < seen.size(); ++i)
       srgb[i] = static_cast<float>(color::LinearToSrgb(std::max(seen[i], 0.0)));
     p.print = QuantizeSrgb(srgb, t.path->width(), t.path->height());
-    p.simulate_seconds = Seconds(since);
+    p.simulate_seconds = SecondsSince(since);
     since = Clock::now();
     p.scores = ScoreImages(t.target, p.print);
     p.strata = ScoreStrata(*p.plan.strata, seen, p.print);
-    p.score_seconds = Seconds(since);
+    p.score_seconds = SecondsSince(since);
     return p;
   }
   p.print = QuantizeSrgb(SimulatedSrgb(*t.path, p.plan.commands, *t.job.km, t.job.nozzle, t.view()),
                          t.path->width(), t.path->height());
-  p.simulate_seconds = Seconds(since);
+  p.simulate_seconds = SecondsSince(since);
   if (score) ScoreTarget(t, p);
   return p;
 }
@@ -121,7 +108,7 @@ PrintedTarget PrintTarget(const PreparedTarget& t, Planner& planner,
 void ScoreTarget(const PreparedTarget& t, PrintedTarget& p) {
   const auto since = Clock::now();
   p.scores = ScoreImages(t.target, p.print);
-  p.score_seconds = Seconds(since);
+  p.score_seconds = SecondsSince(since);
 }
 
 nlohmann::json StrataDetails(const StratifiedPlan& s, const StrataScores& scores,

@@ -19,6 +19,7 @@
 #include "print/printer.h"
 #include "print/simulate.h"
 #include "run/pipeline.h"
+#include "util/clock.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
@@ -27,15 +28,6 @@ namespace fusedep::run {
 namespace {
 
 namespace fs = std::filesystem;
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
-// A finite number, or null in JSON (PSNR of identical images is +infinity; SSIM of an image
-// smaller than its window is undefined).
-nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
 // Wall seconds of each stage, for metrics.json's stage_seconds.
 struct Stages {
@@ -43,7 +35,7 @@ struct Stages {
   Clock::time_point since;
   // Records the time since the last mark under `name`, and starts the next stage.
   void Mark(const char* name) {
-    json[name] = Seconds(since);
+    json[name] = SecondsSince(since);
     since = Clock::now();
   }
 };
@@ -186,7 +178,7 @@ void RunWrites(std::vector<Write>& writes, const std::function<void()>& meanwhil
     tasks.emplace_back(write.stage, std::async(std::launch::async, [&write] {
                          const auto t0 = Clock::now();
                          write.run();
-                         return Seconds(t0);
+                         return SecondsSince(t0);
                        }));
   std::exception_ptr failure;
   if (meanwhile) {
@@ -215,8 +207,8 @@ void DescribeRun(const PrintOptions& a, const PrintResult& r, const nlohmann::js
   in.planner->Describe(m);
   m["width"] = r.width;
   m["height"] = r.height;
-  m["psnr"] = Number(r.psnr);
-  m["ssim"] = Number(r.ssim);
+  m["psnr"] = FiniteOrNull(r.psnr);
+  m["ssim"] = FiniteOrNull(r.ssim);
   m["de76"] = r.de76;
   m["de2000"] = r.de2000;
   m["seconds"] = r.seconds;
@@ -314,7 +306,7 @@ PrintResult RunPrint(const PrintOptions& a, const Callbacks& callbacks) {
   r.ssim = r.scores.ssim;  // NaN (null in JSON) for prints under 11 px
   r.de76 = r.scores.de76;
   r.de2000 = r.scores.de2000;
-  r.seconds = Seconds(start);  // everything but writing the small files and metrics.json
+  r.seconds = SecondsSince(start);  // everything but writing the small files and metrics.json
   DescribeRun(a, r, stages.json, in, *target->path, m);
   out.files.emplace_back("metrics.json", DumpJson(m, 2) + "\n");
   for (const auto& [name, content] : out.files) WriteFileAtomically(dir / name, content);

@@ -39,6 +39,8 @@ json ParseJson(std::string_view text, const std::string& source, bool comments) 
   }
 }
 
+json FiniteOrNull(double v) { return std::isfinite(v) ? json(v) : json(); }
+
 std::string JsonBrief(const json& value) {
   if (value.is_array()) return fmt::format("an array of {} values", value.size());
   if (value.is_object()) return fmt::format("an object of {} fields", value.size());
@@ -114,6 +116,28 @@ double JsonField::NumberOrNull() const {
 
 std::string JsonField::String() const {
   return Require(&json::is_string, "a string").get<std::string>();
+}
+
+void ReadIfPresent(const JsonField& field, bool& out) {
+  if (field.present()) out = field.Bool();
+}
+
+void ReadIfPresent(const JsonField& field, int& out) {
+  if (field.present())
+    out = static_cast<int>(
+        field.IntegerIn(std::numeric_limits<int>::min(), std::numeric_limits<int>::max()));
+}
+
+void ReadIfPresent(const JsonField& field, std::int64_t& out) {
+  if (field.present()) out = field.Integer();
+}
+
+void ReadIfPresent(const JsonField& field, double& out) {
+  if (field.present()) out = field.Number();
+}
+
+void ReadIfPresent(const JsonField& field, std::string& out) {
+  if (field.present()) out = field.String();
 }
 
 }  // namespace fusedep

@@ -23,6 +23,10 @@ nlohmann::json ParseJson(std::string_view text, const std::string& source, bool 
 // an array or object by its kind and size. Never walks nested values.
 std::string JsonBrief(const nlohmann::json& value);
 
+// v as a JSON number when it is finite, otherwise null (how fusedep writes a value that is not
+// defined or not measured: the PSNR of identical images is +infinity, JSON has no infinity).
+nlohmann::json FiniteOrNull(double v);
+
 // value.dump(indent) with any byte sequence that is not UTF-8 (a file name from the command line
 // or a folder listing) replaced by U+FFFD instead of throwing.
 std::string DumpJson(const nlohmann::json& value, int indent = -1);
@@ -69,5 +73,13 @@ class JsonField {
   std::string name_;
   bool root_ = false;
 };
+
+// An optional field of an options file: read into `out`, checked for out's kind (an int must be
+// an integer within int's range), when it is there; `out` keeps its default when it is missing.
+void ReadIfPresent(const JsonField& field, bool& out);
+void ReadIfPresent(const JsonField& field, int& out);
+void ReadIfPresent(const JsonField& field, std::int64_t& out);
+void ReadIfPresent(const JsonField& field, double& out);
+void ReadIfPresent(const JsonField& field, std::string& out);
 
 }  // namespace fusedep
