@@ -22,6 +22,7 @@
 #include "color/color_space.h"
 #include "print/nozzle_kernel.h"
 #include "util/error.h"
+#include "util/json.h"
 
 namespace fusedep {
 namespace {
@@ -117,6 +118,36 @@ void LoadLanes(const double* __restrict m, const float* __restrict y, const floa
   }
 }
 
+// Lane p's Kubelka-Munk reflectance per channel c from the mixture w[.][p]: inv_s = 1 / S_c,
+// the ratio a = K_c / S_c floored at KubelkaMunk::kMinRatio, R = 1 / (1 + a + sqrt(a^2 + 2a)),
+// and dr = dR/da = -R / sqrt(a^2 + 2a) (times 1/S with kOverS), 0 where the ratio is floored.
+// Inlined into the lane loops, which it must not keep from vectorising.
+template <bool kOverS, int N, int L>
+[[gnu::always_inline]] inline void LaneReflectance(const Model& mo, const double (&w)[N][L], int p,
+                                                   double* r, double* a, double* dr,
+                                                   double* inv_s) {
+#pragma GCC unroll 8
+  for (int c = 0; c < 3; ++c) {
+    double k = 0.0, s = 0.0;
+#pragma GCC unroll 8
+    for (int i = 0; i < N; ++i) {
+      k += w[i][p] * mo.k[c][i];
+      s += w[i][p] * mo.s[c][i];
+    }
+    inv_s[c] = 1.0 / s;
+    const double raw = k * inv_s[c];
+    const bool floored = raw < KubelkaMunk::kMinRatio;
+    a[c] = floored ? KubelkaMunk::kMinRatio : raw;
+    const double x = a[c] * (a[c] + 2.0);
+    const double inv_root = InverseSqrt(x);
+    r[c] = 1.0 / (1.0 + a[c] + x * inv_root);
+    if constexpr (kOverS)
+      dr[c] = floored ? 0.0 : -r[c] * inv_root * inv_s[c];
+    else
+      dr[c] = floored ? 0.0 : -r[c] * inv_root;
+  }
+}
+
 // Sum over `len` <= kBlock pixels of q_p |Lab(KM(m_p)) - y_p|^2 (m: len x N mixtures, y: len x 3
 // CIELAB, q: len weights or null for all 1), and with kGradient its gradient with respect to m
 // into gm (len x N). A weight of 1 multiplies exactly, so unweighted results are bit for bit
@@ -135,23 +166,7 @@ double ColorLanes(const Model& mo, const double* __restrict m, const float* __re
 #pragma omp simd reduction(+ : sum)
   for (int p = 0; p < L; ++p) {
     double r[3], a[3], dr[3], inv_s[3];
-#pragma GCC unroll 8
-    for (int c = 0; c < 3; ++c) {
-      double k = 0.0, s = 0.0;
-#pragma GCC unroll 8
-      for (int i = 0; i < N; ++i) {
-        k += w[i][p] * mo.k[c][i];
-        s += w[i][p] * mo.s[c][i];
-      }
-      inv_s[c] = 1.0 / s;
-      const double raw = k * inv_s[c];
-      const bool floored = raw < KubelkaMunk::kMinRatio;
-      a[c] = floored ? KubelkaMunk::kMinRatio : raw;
-      const double x = a[c] * (a[c] + 2.0);
-      const double inv_root = InverseSqrt(x);
-      r[c] = 1.0 / (1.0 + a[c] + x * inv_root);
-      dr[c] = floored ? 0.0 : -r[c] * inv_root;
-    }
+    LaneReflectance<false>(mo, w, p, r, a, dr, inv_s);
     double f[3], fs[3];
 #pragma GCC unroll 8
     for (int j = 0; j < 3; ++j)
@@ -217,24 +232,8 @@ double JacobianLanes(const Model& mo, const double* __restrict m, const float* _
   double sum = 0.0;
 #pragma omp simd reduction(+ : sum)
   for (int p = 0; p < L; ++p) {
-    double r[3], a[3], dr[3];
-#pragma GCC unroll 8
-    for (int c = 0; c < 3; ++c) {
-      double k = 0.0, s = 0.0;
-#pragma GCC unroll 8
-      for (int i = 0; i < N; ++i) {
-        k += w[i][p] * mo.k[c][i];
-        s += w[i][p] * mo.s[c][i];
-      }
-      const double inv_s = 1.0 / s;
-      const double raw = k * inv_s;
-      const bool floored = raw < KubelkaMunk::kMinRatio;
-      a[c] = floored ? KubelkaMunk::kMinRatio : raw;
-      const double x = a[c] * (a[c] + 2.0);
-      const double inv_root = InverseSqrt(x);
-      r[c] = 1.0 / (1.0 + a[c] + x * inv_root);
-      dr[c] = floored ? 0.0 : -r[c] * inv_root * inv_s;  // dR/da * 1/S
-    }
+    double r[3], a[3], dr[3], inv_s[3];
+    LaneReflectance<true>(mo, w, p, r, a, dr, inv_s);  // dr: dR/da * 1/S
     double f[3], fs[3];
 #pragma GCC unroll 8
     for (int j = 0; j < 3; ++j)
@@ -323,8 +322,11 @@ struct Window {
 
 // J of the commands v over the window and, if gm is non-null, dJ/dM in gm (rows x N). The
 // nozzle step and the colour kernel are fused per block; the mixtures live only in the block.
-template <int N>
-double Evaluate(const Model& mo, const Window& win, const double* v, double* gm) {
+// Steps the nozzle over the commands v of the window block by block from its chamber, and
+// returns the sum of block(b, len, m) over the blocks, m being the len x N mixtures of rows
+// [b, b + len). The mixtures live only in the block.
+template <int N, class Block>
+double SumMixedBlocks(const Model& mo, const Window& win, const double* v, Block&& block) {
   alignas(64) double m[kBlock * N];
   double state[N];
   for (int i = 0; i < N; ++i) state[i] = win.chamber[i];
@@ -335,10 +337,17 @@ double Evaluate(const Model& mo, const Window& win, const double* v, double* gm)
       const double* in = v + (b + p) * N;
       for (int i = 0; i < N; ++i) m[p * N + i] = state[i] = Mix(mo.keep, state[i], mo.xi, in[i]);
     }
-    sum += gm ? ColorBlock<N, true>(mo, m, win.target + b * 3, win.WeightAt(b), gm + b * N, len)
-              : ColorBlock<N, false>(mo, m, win.target + b * 3, win.WeightAt(b), nullptr, len);
+    sum += block(b, len, static_cast<const double*>(m));
   }
   return sum;
+}
+
+template <int N>
+double Evaluate(const Model& mo, const Window& win, const double* v, double* gm) {
+  return SumMixedBlocks<N>(mo, win, v, [&](std::int64_t b, int len, const double* m) {
+    return gm ? ColorBlock<N, true>(mo, m, win.target + b * 3, win.WeightAt(b), gm + b * N, len)
+              : ColorBlock<N, false>(mo, m, win.target + b * 3, win.WeightAt(b), nullptr, len);
+  });
 }
 
 // g = A^T gm for the zero-delay nozzle: lambda_j = gm_j + (1 - xi) lambda_{j+1}, g_j = xi lambda_j.
@@ -597,19 +606,10 @@ class GaussNewtonSolver {
 
   // J at v, with the residuals, Jacobians and dJ/dM stored in p.
   double EvaluateJacobian(const Model& mo, const Window& win, const double* v, Point& p) {
-    alignas(64) double m[kBlock * N];
-    double state[N];
-    for (int i = 0; i < N; ++i) state[i] = win.chamber[i];
-    double sum = 0.0;
-    for (std::int64_t b = 0; b < win.rows; b += kBlock) {
-      const int len = static_cast<int>(std::min<std::int64_t>(kBlock, win.rows - b));
-      for (int q = 0; q < len; ++q) {
-        const double* in = v + (b + q) * N;
-        for (int i = 0; i < N; ++i) m[q * N + i] = state[i] = Mix(mo.keep, state[i], mo.xi, in[i]);
-      }
-      sum += JacobianBlock<N>(mo, m, win.target + b * 3, win.WeightAt(b), p.res.data() + b * 3,
+    const double sum = SumMixedBlocks<N>(mo, win, v, [&](std::int64_t b, int len, const double* m) {
+      return JacobianBlock<N>(mo, m, win.target + b * 3, win.WeightAt(b), p.res.data() + b * 3,
                               p.jac.data() + b * 3 * N, p.curvature.data() + b, len);
-    }
+    });
     // dJ/dM_j = 2 J_j^T e_j.
     for (std::int64_t r = 0; r < win.rows; ++r) {
       const double* e = p.res.data() + r * 3;
@@ -1068,17 +1068,6 @@ const char* NameOf(OptimalSolver solver) {
   return "?";
 }
 
-template <class T>
-void ReadOption(const nlohmann::json& json, const char* key, T& out) {
-  const auto it = json.find(key);
-  if (it == json.end()) return;
-  try {
-    out = it->get<T>();
-  } catch (const nlohmann::json::exception&) {
-    throw Error(fmt::format("optimal options: {} has the wrong type ({})", key, it->type_name()));
-  }
-}
-
 // The weights as the solver takes them: empty when every one is 1 (the unweighted objective).
 std::span<const float> UnlessUniform(const std::vector<float>& weight) {
   for (const float q : weight)
@@ -1147,10 +1136,10 @@ OptimalOptions OptimalOptionsFromJson(const nlohmann::json& json) {
     if (std::find_if(std::begin(kKeys), std::end(kKeys),
                      [&](const char* k) { return item.key() == k; }) == std::end(kKeys))
       throw Error(fmt::format("optimal options: unknown key '{}'", item.key()));
+  const JsonField f(json, "optimal options");
   OptimalOptions o;
-  if (const auto it = json.find("solver"); it != json.end()) {
-    std::string name;
-    ReadOption(json, "solver", name);
+  if (f["solver"].present()) {
+    const std::string name = f["solver"].String();
     bool found = false;
     for (const SolverName& s : kSolverNames)
       if (name == s.name) {
@@ -1161,13 +1150,13 @@ OptimalOptions OptimalOptionsFromJson(const nlohmann::json& json) {
       throw Error(
           fmt::format("optimal options: unknown solver '{}' (valid: gauss-newton, spg)", name));
   }
-  ReadOption(json, "iterations", o.iterations);
-  ReadOption(json, "tolerance", o.tolerance);
-  ReadOption(json, "horizon", o.horizon);
-  ReadOption(json, "horizon_iterations", o.horizon_iterations);
-  ReadOption(json, "chunk_steps", o.chunk_steps);
-  ReadOption(json, "overlap_tolerance", o.overlap_tolerance);
-  ReadOption(json, "threads", o.threads);
+  ReadIfPresent(f["iterations"], o.iterations);
+  ReadIfPresent(f["tolerance"], o.tolerance);
+  ReadIfPresent(f["horizon"], o.horizon);
+  ReadIfPresent(f["horizon_iterations"], o.horizon_iterations);
+  ReadIfPresent(f["chunk_steps"], o.chunk_steps);
+  ReadIfPresent(f["overlap_tolerance"], o.overlap_tolerance);
+  ReadIfPresent(f["threads"], o.threads);
   Validate(o);
   return o;
 }
