@@ -13,6 +13,7 @@
 #include "control/optimal.h"
 #include "control/sublayer_planner.h"
 #include "util/error.h"
+#include "util/json.h"
 
 namespace fusedep {
 namespace {
@@ -54,19 +55,6 @@ const BuiltIn* FindBuiltIn(const std::string& name) {
   for (const BuiltIn& b : kBuiltIns)
     if (name == b.name) return &b;
   return nullptr;
-}
-
-// Reads json[key] into `out` if present, with the JSON type checked; throws Error naming it.
-template <class T>
-void ReadField(const nlohmann::json& json, const char* key, const std::string& where, T& out) {
-  const auto it = json.find(key);
-  if (it == json.end()) return;
-  try {
-    out = it->get<T>();
-  } catch (const nlohmann::json::exception&) {
-    throw Error(fmt::format("controller options: {}{} has the wrong type ({})", where, key,
-                            it->type_name()));
-  }
 }
 
 void RejectUnknownKeys(const nlohmann::json& json, const std::vector<std::string>& known,
@@ -175,15 +163,16 @@ ControllerOptions ControllerOptionsFromJson(const nlohmann::json& json) {
     throw Error(
         fmt::format("controller options: expected a JSON object, got {}", json.type_name()));
   RejectUnknownKeys(json, {"threads", "policy", "delay", "optimal"}, "");
+  const JsonField f(json, "controller options");
   ControllerOptions o;
-  ReadField(json, "threads", "", o.threads);
-  ReadField(json, "policy", "", o.policy);
+  ReadIfPresent(f["threads"], o.threads);
+  ReadIfPresent(f["policy"], o.policy);
   if (const auto it = json.find("delay"); it != json.end()) {
     if (!it->is_object())
       throw Error(
           fmt::format("controller options: delay must be an object, got {}", it->type_name()));
     RejectUnknownKeys(*it, {"feedback"}, "delay.");
-    ReadField(*it, "feedback", "delay.", o.delay.feedback);
+    ReadIfPresent(f["delay"]["feedback"], o.delay.feedback);
   }
   if (const auto it = json.find("optimal"); it != json.end())
     o.optimal = OptimalOptionsFromJson(*it);

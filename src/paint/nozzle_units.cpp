@@ -14,14 +14,12 @@ namespace fusedep {
 
 namespace {
 
-double Volume(const nlohmann::json& j, const char* key, const std::string& source, bool zero_ok) {
-  if (!j.contains(key)) throw Error(fmt::format("{}: '{}' is missing (mm^3)", source, key));
-  const auto& v = j.at(key);
-  if (!v.is_number())
-    throw Error(fmt::format("{}: '{}' must be a number (mm^3), not {}", source, key, JsonBrief(v)));
-  const double x = v.get<double>();
+// A volume field (mm^3) in [0, kMaxNozzleVolume], or (0, kMaxNozzleVolume] without zero_ok.
+double Volume(const JsonField& f, bool zero_ok) {
+  if (!f.present()) throw Error(fmt::format("{} is missing (mm^3)", f.name()));
+  const double x = f.Number();
   if (!std::isfinite(x) || x < 0 || (!zero_ok && x == 0) || x > kMaxNozzleVolume)
-    throw Error(fmt::format("{}: '{}' is {}; it must be {} 0 and at most {} mm^3", source, key, x,
+    throw Error(fmt::format("{} is {}; it must be {} 0 and at most {} mm^3", f.name(), x,
                             zero_ok ? ">=" : ">", kMaxNozzleVolume));
   return x;
 }
@@ -38,22 +36,13 @@ VolumeNozzle VolumeNozzleFromJson(const nlohmann::json& j, const std::string& so
           source, key));
     (void)value;
   }
+  const JsonField f(j, source);
   VolumeNozzle n;
-  n.mixing_volume = Volume(j, "mixing_volume", source, false);
-  n.dead_volume = Volume(j, "dead_volume", source, true);
-  if (j.contains("name")) {
-    if (!j.at("name").is_string()) throw Error(fmt::format("{}: 'name' must be a string", source));
-    n.name = j.at("name").get<std::string>();
-  }
-  if (j.contains("default_mixture")) {
-    const auto& m = j.at("default_mixture");
-    if (!m.is_array()) throw Error(fmt::format("{}: 'default_mixture' must be an array", source));
-    for (const auto& v : m) {
-      if (!v.is_number())
-        throw Error(fmt::format("{}: 'default_mixture' holds {}", source, JsonBrief(v)));
-      n.default_mixture.push_back(v.get<double>());
-    }
-  }
+  n.mixing_volume = Volume(f["mixing_volume"], false);
+  n.dead_volume = Volume(f["dead_volume"], true);
+  if (f["name"].present()) n.name = f["name"].String();
+  if (const JsonField m = f["default_mixture"]; m.present())
+    for (std::size_t i = 0; i < m.size(); ++i) n.default_mixture.push_back(m[i].Number());
   return n;
 }
 
