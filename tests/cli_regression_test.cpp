@@ -68,8 +68,18 @@ class CliRegressionTest : public ::testing::Test {
     const nlohmann::json& pinned = block["figures"];
     ASSERT_FALSE(pinned.empty());
     const path out = dir_ / "eval";
+    // Without the learning layer, eval reports `learned` as unavailable and scores the others.
+    bool uses_learned = false;
+    for (const auto& [image, planners] : pinned.items())
+      uses_learned |= planners.contains("learned");
+    const bool skip_learned = uses_learned && !testing::FusedepHasLearned();
     const auto r = Run(Args(block["eval_args"]) + "-o " + Quote(out.string()));
-    ASSERT_EQ(r.status, 0) << r.output;
+    if (skip_learned) {
+      ASSERT_EQ(r.status, 3) << r.output;
+      ASSERT_NE(r.output.find(testing::kLearnedUnavailable), std::string::npos) << r.output;
+    } else {
+      ASSERT_EQ(r.status, 0) << r.output;
+    }
     std::ifstream in(out / "results.json");
     const nlohmann::json results = nlohmann::json::parse(in);
     std::size_t compared = 0;
@@ -86,7 +96,8 @@ class CliRegressionTest : public ::testing::Test {
       }
     }
     std::size_t expected = 0;
-    for (const auto& [image, planners] : pinned.items()) expected += planners.size();
+    for (const auto& [image, planners] : pinned.items())
+      expected += planners.size() - (skip_learned && planners.contains("learned") ? 1 : 0);
     EXPECT_EQ(compared, expected);
   }
 
@@ -137,17 +148,27 @@ TEST_F(CliRegressionTest, SublayerReproducesItsPinnedFigures) {
 TEST_F(CliRegressionTest, ShippedPolicyKeepsItsQualityOnTheValidationSet) {
   const nlohmann::json pinned = Expected()["validation"];
   const path out = dir_ / "validation";
+  const bool has_learned = testing::FusedepHasLearned();
   const auto r = Run(Args(pinned["args"]) + "-o " + Quote(out.string()));
-  ASSERT_EQ(r.status, 0) << r.output;
+  if (has_learned) {
+    ASSERT_EQ(r.status, 0) << r.output;
+  } else {
+    ASSERT_EQ(r.status, 3) << r.output;
+    ASSERT_NE(r.output.find(testing::kLearnedUnavailable), std::string::npos) << r.output;
+  }
   std::ifstream in(out / "results.json");
   const nlohmann::json results = nlohmann::json::parse(in);
   for (const auto& [name, want] : pinned["mean"].items()) {
+    if (name == "learned" && !has_learned) continue;
     SCOPED_TRACE(name);
     const auto& got = results["summary"][name];
     EXPECT_NEAR(got["psnr"]["mean"].get<double>(), want["psnr"].get<double>(), kPsnrSlack);
     EXPECT_NEAR(got["ssim"]["mean"].get<double>(), want["ssim"].get<double>(), kSsimSlack);
     EXPECT_NEAR(got["de76"]["mean"].get<double>(), want["de76"].get<double>(), kDeltaESlack);
   }
+  if (!has_learned)
+    GTEST_SKIP() << "no learning layer in this build: checked that learned is reported as "
+                    "unavailable and the other planners' means";
   const auto& s = results["summary"];
   EXPECT_GT(s["learned"]["psnr"]["mean"].get<double>(),
             s["naive"]["psnr"]["mean"].get<double>() + 5.0);

@@ -30,4 +30,16 @@ inline CliResult RunFusedep(const std::string& args, const std::string& env = ""
 
 inline std::string Quote(const std::string& s) { return "'" + s + "'"; }
 
+// Whether the binary under test has the learning layer (a build with LibTorch): only then does
+// it have the `train` command and the `learned` planner.
+// (`fusedep --help` lists the subcommands one a line, each after two spaces.)
+inline bool FusedepHasLearned() {
+  const CliResult r = RunFusedep("--help");
+  return r.status == 0 && r.output.find("\n  train ") != std::string::npos;
+}
+
+// What `fusedep eval` says of the learned planner in a build without it (it skips it, exit 3).
+inline constexpr const char* kLearnedUnavailable =
+    "controller 'learned' is not available in this build";
+
 }  // namespace fusedep::testing
