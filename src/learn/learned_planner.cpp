@@ -40,7 +40,7 @@ class LearnedController : public Controller {
     if (std::abs(policy_.info().xi - job.nozzle.xi) <= 1e-9) return {};
     return {fmt::format(
         "the policy was trained for xi {} and the nozzle has xi {}: it will run, but it is tuned "
-        "for the other nozzle (--controller delay or optimal adapt)",
+        "for the other nozzle (the delay and optimal planners adapt to any)",
         policy_.info().xi, job.nozzle.xi)};
   }
 

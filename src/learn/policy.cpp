@@ -146,13 +146,12 @@ void Policy::CheckCompatible(int materials, const NozzleParams& nozzle) const {
   if (materials != o.materials)
     throw Error(fmt::format(
         "the policy was trained for {} materials, the printer has {}: train a policy for these "
-        "materials (fusedep train), or choose --controller delay or optimal, which work with any",
+        "materials (fusedep train), or plan with delay or optimal, which work with any",
         o.materials, materials));
   if (o.nozzle_state && nozzle.delay != o.delay)
     throw Error(fmt::format(
         "the policy observes a nozzle with delay {}, the printer's delay is {}: train a policy "
-        "for this nozzle (fusedep train), or choose --controller delay or optimal, which work "
-        "with any",
+        "for this nozzle (fusedep train), or plan with delay or optimal, which work with any",
         o.delay, nozzle.delay));
 }
 
