@@ -49,9 +49,8 @@ struct Materials;
 struct Job {
   std::vector<float> target_lab;  // T x 3: the gamut-mapped target colour of each step, CIELAB
   Mixtures inverse;               // T x N: the inverse mixture of each target (GamutMap)
-  // clang-format off
-  std::vector<float> weight;  // T values >= 0, finite: how much step t's colour error counts (1 for every pixel of an image)
-  // clang-format on
+  // T values >= 0, finite: how much step t's colour error counts (1 for every pixel of an image)
+  std::vector<float> weight;
   const KubelkaMunk* km = nullptr;
   NozzleParams nozzle;
 
