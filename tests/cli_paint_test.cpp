@@ -47,6 +47,12 @@ fs::path StripesPng(const testing::TempDir& dir, int stripes) {
   return p;
 }
 
+// The four files of a successful `fusedep paint`.
+void ExpectPaintOutputs(const fs::path& out) {
+  for (const char* f : {"painted.gcode", "preview.png", "metrics.json", "layers.svg"})
+    EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
+}
+
 class CliPaint : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -57,6 +63,14 @@ class CliPaint : public ::testing::Test {
     testing::Slice(PaintData("data/models/" + model + ".stl"),
                    PaintData("data/slicer/prusa-0.4mm.ini"), out);
     return out.string();
+  }
+  // `fusedep paint GCODE --color SOURCE -o OUT --nozzle NOZZLE` with the planner arguments given.
+  testing::CliResult Paint(const std::string& gcode, const std::string& source, const fs::path& out,
+                           const std::string& planners, const std::string& nozzle) const {
+    return RunFusedep("paint " + Quote(gcode) + " --color " + Quote(source) + " -o " +
+                          Quote(out.string()) + " " + planners + " --nozzle " +
+                          Quote(PaintData(nozzle).string()),
+                      Env());
   }
   // One gamut table for every test of this file (a cache keyed by the materials' hash).
   std::string Env() const {
@@ -69,14 +83,10 @@ class CliPaint : public ::testing::Test {
 TEST_F(CliPaint, PaintsARealSliceAndTheGcodeReadsBack) {
   const std::string gcode = Slice("vase");
   const fs::path out = dir_ / "out";
-  const auto r = RunFusedep("paint " + Quote(gcode) + " --color " +
-                                Quote("image:" + StripesPng(dir_, 6).string() + ":cylinder") +
-                                " -o " + Quote(out.string()) + " --planner delay --nozzle " +
-                                Quote(PaintData("tests/data/paint/small-nozzle.json").string()),
-                            Env());
+  const auto r = Paint(gcode, "image:" + StripesPng(dir_, 6).string() + ":cylinder", out,
+                       "--planner delay", "tests/data/paint/small-nozzle.json");
   ASSERT_EQ(r.status, 0) << r.output;
-  for (const char* f : {"painted.gcode", "preview.png", "metrics.json", "layers.svg"})
-    EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
+  ExpectPaintOutputs(out);
   const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
   for (const char* k : {"de76_mean", "de76_p95", "de2000_mean", "de2000_p95", "steps",
                         "moves_added", "filament_mm", "print_seconds", "visible_steps"})
@@ -108,10 +118,7 @@ TEST_F(CliPaint, OptimalBeatsDelayBeatsNaiveOnVisibleSteps) {
   for (const auto& [source, nozzle] : cases) {
     SCOPED_TRACE(source);
     const fs::path out = dir_ / "order";
-    const auto r = RunFusedep("paint " + Quote(gcode) + " --color " + Quote(source) + " -o " +
-                                  Quote(out.string()) + " --planner optimal --compare delay,naive" +
-                                  " --nozzle " + Quote(PaintData(nozzle).string()),
-                              Env());
+    const auto r = Paint(gcode, source, out, "--planner optimal --compare delay,naive", nozzle);
     ASSERT_EQ(r.status, 0) << r.output;
     const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
     const double optimal = m["de76_mean"], delay = m["baselines"][0]["de76_mean"],
@@ -128,14 +135,10 @@ TEST_F(CliPaint, PaintsASliceOfATexturedMesh) {
   const fs::path gcode = dir_ / "textured.gcode";
   testing::Slice(mesh, PaintData("data/slicer/prusa-0.4mm.ini"), gcode);
   const fs::path out = dir_ / "mesh";
-  const auto r =
-      RunFusedep("paint " + Quote(gcode.string()) + " --color " + Quote("mesh:" + mesh.string()) +
-                     " -o " + Quote(out.string()) + " --planner delay --compare naive --nozzle " +
-                     Quote(PaintData("tests/data/paint/small-nozzle.json").string()),
-                 Env());
+  const auto r = Paint(gcode.string(), "mesh:" + mesh.string(), out,
+                       "--planner delay --compare naive", "tests/data/paint/small-nozzle.json");
   ASSERT_EQ(r.status, 0) << r.output;
-  for (const char* f : {"painted.gcode", "preview.png", "metrics.json", "layers.svg"})
-    EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
+  ExpectPaintOutputs(out);
   const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
   EXPECT_GT(m["mix_changes"].get<int>(), 4);  // four texture bands around, a cap colour on top
   EXPECT_LT(m["de76_mean"].get<double>(), m["baselines"][0]["de76_mean"].get<double>());

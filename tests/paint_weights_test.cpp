@@ -84,9 +84,9 @@ TEST_F(PaintWeights, OptimalUsesHiddenInfillAsATransitionBuffer) {
         std::lround(std::pow(double(steps.linear_rgb[i]), 1 / 2.2) * 255));  // any sRGB will do
   GamutMapped mapped = gamut_->Map(img);
   const NozzleParams step_nozzle = StepNozzle(nozzle, dv);
-  const PaintJob weighted = MakePaintJob(steps, mapped.lab, mapped.mixtures, *km_, step_nozzle);
-  PaintJob uniform = weighted;
-  std::fill(uniform.job.weight.begin(), uniform.job.weight.end(), 1.0f);
+  const Job weighted = MakePaintJob(steps, mapped.lab, mapped.mixtures, *km_, step_nozzle);
+  Job uniform = weighted;
+  std::fill(uniform.weight.begin(), uniform.weight.end(), 1.0f);
 
   std::size_t hidden = 0;
   for (float w : steps.weight) hidden += w == 0;
@@ -97,12 +97,11 @@ TEST_F(PaintWeights, OptimalUsesHiddenInfillAsATransitionBuffer) {
   auto optimal = MakeController("optimal", options);
   const int layers = kLayers;
   const PaintScore with_weights =
-      ScorePlan(weighted, steps, PlanPaintJob(weighted, *optimal), "optimal", layers);
+      ScorePlan(weighted, steps, optimal->Plan(weighted), "optimal", layers);
   const PaintScore every_step =
-      ScorePlan(weighted, steps, PlanPaintJob(uniform, *optimal), "optimal", layers);
+      ScorePlan(weighted, steps, optimal->Plan(uniform), "optimal", layers);
   auto delay = MakeController("delay", options);
-  const PaintScore delay_score =
-      ScorePlan(weighted, steps, PlanPaintJob(weighted, *delay), "delay", layers);
+  const PaintScore delay_score = ScorePlan(weighted, steps, delay->Plan(weighted), "delay", layers);
   std::printf(
       "visible CIEDE76 mean: optimal weighted %.3f, optimal every weight 1 %.3f, delay %.3f\n",
       with_weights.de76_mean, every_step.de76_mean, delay_score.de76_mean);
@@ -121,7 +120,7 @@ TEST_F(PaintWeights, OptimalUsesHiddenInfillAsATransitionBuffer) {
     for (std::size_t t = 0; t < t_count; ++t) {
       if (steps.weight[t] != 0) continue;
       for (std::size_t i = 0; i < n; ++i)
-        sum += std::abs(u.w[t * n + i] - weighted.job.inverse.w[t * n + i]);
+        sum += std::abs(u.w[t * n + i] - weighted.inverse.w[t * n + i]);
     }
     return sum / double(hidden);
   };

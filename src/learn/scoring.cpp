@@ -8,7 +8,6 @@
 #include "control/controller.h"
 #include "eval/metrics.h"
 #include "learn/env.h"
-#include "print/path.h"
 #include "print/simulate.h"
 
 namespace fusedep::learn {

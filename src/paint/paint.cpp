@@ -90,31 +90,25 @@ std::string Header(const std::vector<std::string>& names, const VolumeNozzle& no
 
 }  // namespace
 
-PaintJob MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
-                      const KubelkaMunk& km, const NozzleParams& nozzle) {
-  PaintJob j;
-  j.steps = steps.count;
-  j.job.target_lab = std::move(target_lab);
-  j.job.inverse = std::move(inverse);
-  j.job.weight = steps.weight;  // hidden steps (weight 0) are free for the planner to use
-  j.job.km = &km;
-  j.job.nozzle = nozzle;
-  return j;
+Job MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
+                 const KubelkaMunk& km, const NozzleParams& nozzle) {
+  Job job;
+  job.target_lab = std::move(target_lab);
+  job.inverse = std::move(inverse);
+  job.weight = steps.weight;  // hidden steps (weight 0) are free for the planner to use
+  job.km = &km;
+  job.nozzle = nozzle;
+  return job;
 }
 
-Mixtures PlanPaintJob(const PaintJob& job, Controller& controller,
-                      const ControllerProgressFn& progress) {
-  return controller.Plan(job.job, progress);
-}
-
-PaintScore ScorePlan(const PaintJob& job, const PaintSteps& steps, Mixtures commands,
+PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
                      std::string planner, int layers) {
   PaintScore s;
   s.planner = std::move(planner);
-  const Mixtures m = NozzleForward(job.job.nozzle, commands);
+  const Mixtures m = NozzleForward(job.nozzle, commands);
   const auto t_count = static_cast<std::size_t>(steps.count);
   std::vector<double> lab(t_count * 3);
-  job.job.km->Lab(std::span<const double>(m.w), std::span<double>(lab));
+  job.km->Lab(std::span<const double>(m.w), std::span<double>(lab));
   s.deposit_srgb.resize(t_count * 3);
   std::vector<std::pair<float, float>> e76, e2000;
   std::vector<double> layer_sum(static_cast<std::size_t>(layers), 0.0), layer_w(layer_sum);
@@ -125,8 +119,8 @@ PaintScore ScorePlan(const PaintJob& job, const PaintSteps& steps, Mixtures comm
     for (int i = 0; i < 3; ++i) s.deposit_srgb[t * 3 + i] = static_cast<float>(srgb[i]);
     const double w = steps.weight[t];
     if (!(w > 0)) continue;
-    const color::Vec3<double> want{job.job.target_lab[t * 3], job.job.target_lab[t * 3 + 1],
-                                   job.job.target_lab[t * 3 + 2]};
+    const color::Vec3<double> want{job.target_lab[t * 3], job.target_lab[t * 3 + 1],
+                                   job.target_lab[t * 3 + 2]};
     const double d76 = color::DeltaE76(got, want), d2000 = color::DeltaE2000(got, want);
     e76.push_back({static_cast<float>(d76), static_cast<float>(w)});
     e2000.push_back({static_cast<float>(d2000), static_cast<float>(w)});
@@ -172,7 +166,7 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   report("gamut", 0);
   GamutMapped mapped = MapTargets(steps, gamut, settings.threads);
   std::vector<float> target_srgb = mapped.srgb;
-  PaintJob job =
+  const Job job =
       MakePaintJob(steps, std::move(mapped.lab), std::move(mapped.mixtures), km, step_nozzle);
   const int layers = static_cast<int>(std::max<std::size_t>(path.layer_z.size(), 1));
 
@@ -183,8 +177,8 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   for (const std::string& name : planners) {
     auto controller = MakeController(name, settings.controller);
     const auto t0 = Clock::now();
-    Mixtures u = PlanPaintJob(job, *controller,
-                              [&](double f, const std::string&) { report(name + " planner", f); });
+    Mixtures u =
+        controller->Plan(job, [&](double f, const std::string&) { report(name + " planner", f); });
     const double plan_seconds = SecondsSince(t0);
     scores.push_back(ScorePlan(job, steps, std::move(u), name, layers));
     scores.back().plan_seconds = plan_seconds;

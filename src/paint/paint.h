@@ -34,15 +34,8 @@ struct PaintSettings {
 
 // The planner's job for resampled steps: targets (T x 3 CIELAB), inverses (T x N) and the steps'
 // visibility as the job's weights, so a planner may use hidden steps to change the mix.
-struct PaintJob {
-  std::int64_t steps = 0;  // T
-  Job job;
-};
-PaintJob MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
-                      const KubelkaMunk& km, const NozzleParams& nozzle);
-// Plans a job with a controller: the one place the paint pipeline calls a planner. Returns T rows.
-Mixtures PlanPaintJob(const PaintJob& job, Controller& controller,
-                      const ControllerProgressFn& progress = {});
+Job MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
+                 const KubelkaMunk& km, const NozzleParams& nozzle);
 
 // One planner's plan scored on the visible steps (weight > 0; means weighted by the weights).
 struct PaintScore {
@@ -54,7 +47,7 @@ struct PaintScore {
   Mixtures commands;
 };
 // Simulates the commands through the nozzle and scores the deposit against the targets.
-PaintScore ScorePlan(const PaintJob& job, const PaintSteps& steps, Mixtures commands,
+PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
                      std::string planner, int layers);
 
 struct PaintResult {
