@@ -86,6 +86,7 @@
 #include "color/gamut.h"
 #include "color/materials.h"
 #include "control/controller.h"
+#include "control/delay.h"
 #include "print/nozzle_kernel.h"
 
 namespace fusedep {
@@ -125,6 +126,33 @@ double DepositError(const KubelkaMunk& km, const double* p, const double* u, int
 // Entries above -kFeasible count as on the simplex (clamped to 0): rounding, not clipping.
 constexpr double kFeasible = 1e-12;
 
+}  // namespace
+
+void DelayStep(const KubelkaMunk& km, const double* p, const double* a, const float* target, int n,
+               double xi, double beta, double* out) {
+  const double keep = 1.0 - xi;
+  double d[kMaxMaterials], projected[kMaxMaterials];
+  bool feasible = true;
+  for (int i = 0; i < n; ++i) {
+    d[i] = nozzle_kernel::Deadbeat(keep, p[i], xi, a[i]);
+    out[i] = a[i] + beta * (d[i] - a[i]);
+    feasible &= out[i] >= -kFeasible;
+  }
+  if (feasible) {
+    for (int i = 0; i < n; ++i) out[i] = std::max(out[i], 0.0);
+    return;
+  }
+  std::copy_n(out, n, projected);
+  ProjectToSimplex(projected, n);
+  const double gamma = FeasibleStep(a, d, n, beta);
+  for (int i = 0; i < n; ++i) out[i] = std::max(a[i] + gamma * (d[i] - a[i]), 0.0);
+  if (DepositError(km, p, projected, n, keep, xi, target) <
+      DepositError(km, p, out, n, keep, xi, target))
+    std::copy_n(projected, n, out);
+}
+
+namespace {
+
 Mixtures DelayController::DoPlan(const Job& given, const ControllerProgressFn& progress) {
   Job filled;  // steps of weight 0 planned as the next step that counts
   const Job& job = FillUncountedSteps(given, filled) ? filled : given;
@@ -139,7 +167,6 @@ Mixtures DelayController::DoPlan(const Job& given, const ControllerProgressFn& p
   Mixtures u(static_cast<std::size_t>(steps), n);
   std::vector<double> chamber = ResolvedDefaultMixture(job.nozzle, n);  // P_0 = M_{n-1}
   double* p = chamber.data();
-  double d[kMaxMaterials], projected[kMaxMaterials];
   for (std::int64_t t = 0; t < steps; ++t) {
     double* out = &u.w[static_cast<std::size_t>(t) * n];
     const std::int64_t s = t + delay;  // the pixel this command first reaches
@@ -152,24 +179,7 @@ Mixtures DelayController::DoPlan(const Job& given, const ControllerProgressFn& p
       std::copy_n(a, n, out);
       continue;
     }
-    bool feasible = true;
-    for (int i = 0; i < n; ++i) {
-      d[i] = nozzle_kernel::Deadbeat(keep, p[i], xi, a[i]);
-      out[i] = a[i] + beta * (d[i] - a[i]);
-      feasible &= out[i] >= -kFeasible;
-    }
-    if (feasible) {
-      for (int i = 0; i < n; ++i) out[i] = std::max(out[i], 0.0);
-    } else {
-      std::copy_n(out, n, projected);
-      ProjectToSimplex(projected, n);
-      const double gamma = FeasibleStep(a, d, n, beta);
-      for (int i = 0; i < n; ++i) out[i] = std::max(a[i] + gamma * (d[i] - a[i]), 0.0);
-      const float* target = &job.target_lab[static_cast<std::size_t>(s) * 3];
-      if (DepositError(km, p, projected, n, keep, xi, target) <
-          DepositError(km, p, out, n, keep, xi, target))
-        std::copy_n(projected, n, out);
-    }
+    DelayStep(km, p, a, &job.target_lab[static_cast<std::size_t>(s) * 3], n, xi, beta, out);
     nozzle_kernel::MixInPlace(p, out, n, keep, xi);
   }
   if (progress) progress(1.0, "");

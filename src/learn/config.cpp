@@ -62,6 +62,11 @@ class Reader {
     f.clear();
     for (std::size_t k = 0; k < count; ++k) f.push_back(v[k].String());
   }
+  static void Read(const JsonField& v, std::vector<double>& f) {
+    const std::size_t count = v.size();
+    f.clear();
+    for (std::size_t k = 0; k < count; ++k) f.push_back(v[k].Number());
+  }
   static void Read(const JsonField& v, std::vector<int>& f) {
     const std::size_t count = v.size();
     f.clear();
@@ -94,6 +99,8 @@ void VisitKeys(C& c, V& v) {
   v("materials", c.materials);
   v("xi", c.xi);
   v("delay", c.delay);
+  v("xi_range", c.xi_range);
+  v("delay_range", c.delay_range);
   v("data_seed", c.data_seed);
   v("procedural_images", c.procedural_images);
   v("procedural_size", c.procedural_size);
@@ -108,6 +115,7 @@ void VisitKeys(C& c, V& v) {
   v("window_offset", c.observation.window_offset);
   v("nozzle_state", c.observation.nozzle_state);
   v("observe_inverse", c.observation.observe_inverse);
+  v("nozzle_inputs", c.observation.nozzle_inputs);
   v("action", c.observation.action);
   v("channels", c.network.channels);
   v("hidden", c.network.hidden);
@@ -165,6 +173,8 @@ const char* ToString(ActionMode mode) {
       return "residual";
     case ActionMode::kResidualLog:
       return "residual_log";
+    case ActionMode::kDelayResidual:
+      return "delay_residual";
     default:
       return "softmax";
   }
@@ -185,7 +195,9 @@ ActionMode ParseActionMode(const std::string& name) {
   if (name == "softmax") return ActionMode::kSoftmax;
   if (name == "residual") return ActionMode::kResidual;
   if (name == "residual_log") return ActionMode::kResidualLog;
-  throw Error(fmt::format("unknown action mode \"{}\" (softmax, residual or residual_log)", name));
+  if (name == "delay_residual") return ActionMode::kDelayResidual;
+  throw Error(fmt::format(
+      "unknown action mode \"{}\" (softmax, residual, residual_log or delay_residual)", name));
 }
 
 Activation ParseActivation(const std::string& name) {
@@ -193,6 +205,30 @@ Activation ParseActivation(const std::string& name) {
   if (name == "siren") return Activation::kSiren;
   if (name == "paper") return Activation::kPaper;
   throw Error(fmt::format("unknown activation \"{}\" (relu, siren or paper)", name));
+}
+
+bool NozzleRange::Contains(const NozzleParams& nozzle) const {
+  constexpr double kTolerance = 1e-9;  // a range's ends written and read back as decimals
+  return nozzle.xi >= xi_min - kTolerance && nozzle.xi <= xi_max + kTolerance &&
+         nozzle.delay >= delay_min && nozzle.delay <= delay_max;
+}
+
+std::string NozzleRange::ToString() const {
+  const std::string xi = xi_min == xi_max ? fmt::format("xi {:g}", xi_min)
+                                          : fmt::format("xi {:g}-{:g}", xi_min, xi_max);
+  const std::string n = delay_min == delay_max
+                            ? fmt::format("delay {} steps", delay_min)
+                            : fmt::format("delay {}-{} steps", delay_min, delay_max);
+  return xi + ", " + n;
+}
+
+NozzleRange TrainConfig::Range() const {
+  NozzleRange r;
+  r.xi_min = xi_range.empty() ? xi : xi_range[0];
+  r.xi_max = xi_range.empty() ? xi : xi_range[1];
+  r.delay_min = delay_range.empty() ? delay : delay_range[0];
+  r.delay_max = delay_range.empty() ? delay : delay_range[1];
+  return r;
 }
 
 std::int64_t TrainConfig::Iterations() const {
@@ -204,6 +240,20 @@ std::int64_t TrainConfig::Iterations() const {
 void Validate(const TrainConfig& c) {
   Require(c.xi > 0 && c.xi <= 1, "xi", "in (0, 1]");
   Require(c.delay >= 0 && c.delay <= 64, "delay", "in [0, 64]");
+  Require(c.xi_range.empty() || (c.xi_range.size() == 2 && c.xi_range[0] > 0 &&
+                                  c.xi_range[0] <= c.xi_range[1] && c.xi_range[1] <= 1),
+          "xi_range", "[lo, hi] with 0 < lo <= hi <= 1");
+  Require(c.delay_range.empty() || (c.delay_range.size() == 2 && c.delay_range[0] >= 0 &&
+                                     c.delay_range[0] <= c.delay_range[1] &&
+                                     c.delay_range[1] <= 64),
+          "delay_range", "[lo, hi] with 0 <= lo <= hi <= 64");
+  Require((c.xi_range.empty() && c.delay_range.empty()) || c.observation.nozzle_inputs,
+          "nozzle_inputs", "true with xi_range or delay_range (the policy must see the nozzle)");
+  Require(c.Range().Single() || c.total_steps == 0, "total_steps",
+          "0 with xi_range or delay_range (PPO trains for one nozzle: its checkpoints keep no "
+          "per-crop nozzle)");
+  Require(c.observation.action != ActionMode::kDelayResidual || c.observation.nozzle_inputs,
+          "nozzle_inputs", "true with action delay_residual (delay's command is an input)");
   Require(c.procedural_images >= 0 && c.procedural_images <= 100000, "procedural_images",
           "in [0, 100000]");
   Require(c.procedural_size >= 8 && c.procedural_size <= 4096, "procedural_size", "in [8, 4096]");
@@ -274,8 +324,9 @@ TrainConfig ParseTrainConfig(const std::string& text, const std::string& origin)
   Reader reader(doc, origin);
   VisitKeys(config, reader);
   reader.CheckUnknown();
-  config.observation.delay = config.delay;
   Validate(config);
+  // The observation's delay sizes the nozzle state: the largest delay the policy meets.
+  config.observation.delay = config.Range().delay_max;
   return config;
 }
 

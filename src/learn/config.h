@@ -20,6 +20,10 @@ enum class ActionMode {
                  // plus a learned correction, additive in mixture space
   kResidualLog,  // u = softmax(log(inverse mixture of pixel t + n + eps) + a): the shift rule
                  // with a learned multiplicative correction (eps = kResidualLogEps)
+  kDelayResidual,  // u = D if g = 0, else softmax(log(D + eps) + g a): the delay rule's command D
+                   // (control/delay.h) with a gated multiplicative correction; the gate g in
+                   // [0, 1] is 0 wherever the deadbeat is feasible over the whole window, so
+                   // there the policy issues exactly delay's command (learn/env.h)
 };
 
 // The floor under the inverse mixture in the log-space residual: a = 0 gives the inverse with
@@ -43,12 +47,33 @@ struct ObservationSpec {
   bool nozzle_state = true;      // observe chamber, pending commands and the predicted chamber
   bool observe_inverse = false;  // observe the inverse mixtures of the window's pixels
   ActionMode action = ActionMode::kSoftmax;
-  int delay = 5;  // the nozzle delay n the observation was built for (sizes the nozzle state)
+  int delay = 5;  // the nozzle delay n the observation was built for (sizes the nozzle state);
+                  // with nozzle_inputs the largest delay the policy accepts
+  // The nozzle as an input (learn/env.h): the window starts at the pixel the command first
+  // reaches (t + n + offset), and the vector beside it is [predicted chamber, delay's command,
+  // gate, xi, n / kDelayInputScale], whatever n is; one policy drives any nozzle in its range.
+  bool nozzle_inputs = false;
 
   // Channels per window position: 3 (Lab) + N if observe_inverse.
   int WindowChannels() const { return 3 + (observe_inverse ? materials : 0); }
-  // Length of the vector beside the window: chamber, n pending commands, predicted chamber.
-  int ExtraSize() const { return nozzle_state ? (delay + 2) * materials : 0; }
+  // Length of the vector beside the window: chamber, n pending commands, predicted chamber; or,
+  // with nozzle_inputs, predicted chamber, delay's command, gate, xi and n.
+  int ExtraSize() const {
+    if (nozzle_inputs) return 2 * materials + 3;
+    return nozzle_state ? (delay + 2) * materials : 0;
+  }
+};
+
+// The delay input of a nozzle_inputs observation is n divided by this.
+inline constexpr float kDelayInputScale = 10.0f;
+
+// The nozzles a policy drives: xi in [xi_min, xi_max] and delay in [delay_min, delay_max].
+struct NozzleRange {
+  double xi_min = 0.6, xi_max = 0.6;
+  int delay_min = 5, delay_max = 5;
+  bool Contains(const NozzleParams& nozzle) const;
+  bool Single() const { return xi_min == xi_max && delay_min == delay_max; }
+  std::string ToString() const;  // "xi 0.3-0.9, delay 0-10 steps"
 };
 
 // Network shape (DESIGN.md, "Networks"): three 1x3 convolutions, flatten, one hidden layer.
@@ -63,6 +88,12 @@ struct TrainConfig {
   std::string materials;  // materials file; empty = the bundled default
   double xi = 0.6;        // paper, section III
   int delay = 5;          // paper, section III
+  // Train over a range of nozzles (needs nozzle_inputs): each crop's nozzle is drawn uniformly,
+  // xi in [xi_range[0], xi_range[1]] and the delay an integer in [delay_range[0],
+  // delay_range[1]]. Empty: the one nozzle (xi, delay).
+  std::vector<double> xi_range;
+  std::vector<int> delay_range;
+  NozzleRange Range() const;
 
   // Training data.
   std::uint64_t data_seed = 1;

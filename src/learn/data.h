@@ -12,6 +12,7 @@
 
 #include "color/gamut.h"
 #include "image/image.h"
+#include "print/nozzle.h"
 
 namespace fusedep::learn {
 
@@ -36,6 +37,7 @@ struct Crop {
   std::vector<float> lab;       // steps x 3
   std::vector<float> srgb;      // steps x 3
   std::vector<double> inverse;  // steps x materials
+  NozzleParams nozzle;           // the nozzle it is printed with
 };
 
 class Dataset {

@@ -9,6 +9,7 @@
 
 #include "color/delta_e.h"
 #include "color/gamut.h"
+#include "control/delay.h"
 #include "learn/rng.h"
 #include "print/nozzle_kernel.h"
 #include "util/error.h"
@@ -29,26 +30,47 @@ BatchEnv::BatchEnv(const ObservationSpec& spec, const KubelkaMunk& km, const Noz
   if (spec.materials != n_)
     throw Error(
         fmt::format("policy observes {} materials, the printer has {}", spec.materials, n_));
-  if (spec.nozzle_state && spec.delay != nozzle.delay)
-    throw Error(fmt::format("policy was built for nozzle delay {}, the printer has delay {}",
-                            spec.delay, nozzle.delay));
+  if (spec.nozzle_inputs ? nozzle.delay > spec.delay
+                         : spec.nozzle_state && spec.delay != nozzle.delay)
+    throw Error(fmt::format("policy was built for nozzle delay {}{}, the printer has delay {}",
+                            spec.nozzle_inputs ? "up to " : "", spec.delay, nozzle.delay));
+  if (spec.action == ActionMode::kDelayResidual && !spec.nozzle_inputs)
+    throw Error("the delay_residual action needs nozzle_inputs");
   if (slots < 1) throw Error("environment needs at least one slot");
   if (spec.window < 1) throw Error("observation window must be at least 1");
-  delay_ = nozzle.delay;
   window_ = spec.window;
   offset_ = spec.window_offset;
   channels_ = spec.WindowChannels();
-  extra_ = spec.nozzle_state ? (delay_ + 2) * n_ : 0;
-  state_size_ = (1 + delay_) * n_;
-  xi_ = nozzle.xi;
-  keep_ = 1.0 - nozzle.xi;
-  default_ = ResolvedDefaultMixture(nozzle, n_);
+  extra_ = spec.nozzle_inputs ? spec.ExtraSize() : spec.nozzle_state ? (nozzle.delay + 2) * n_ : 0;
+  state_size_ = (1 + (spec.nozzle_inputs ? spec.delay : nozzle.delay)) * n_;
+  nozzle_.assign(slots, nozzle);
+  const std::vector<double> reset = ResolvedDefaultMixture(nozzle, n_);
+  default_.resize(static_cast<std::size_t>(slots) * n_);
+  for (int e = 0; e < slots; ++e) std::copy(reset.begin(), reset.end(), default_.begin() + e * n_);
+  base_.assign(static_cast<std::size_t>(slots) * n_, 0.0);
+  gate_.assign(slots, 0.0);
   seq_.assign(slots, Sequence{});
   t_.assign(slots, 0);
   end_.assign(slots, 0);
   state_.assign(static_cast<std::size_t>(slots) * state_size_, 0.0);
   window_buf_.assign(static_cast<std::size_t>(slots) * window_size(), 0.0f);
   extra_buf_.assign(static_cast<std::size_t>(slots) * std::max(extra_, 1), 0.0f);
+}
+
+void BatchEnv::SetNozzle(int slot, const NozzleParams& nozzle) {
+  if (slot < 0 || slot >= slots_) throw Error("environment slot out of range");
+  Validate(nozzle, n_);
+  const NozzleParams& now = nozzle_[slot];
+  if (!spec_.nozzle_inputs) {
+    if (nozzle.xi != now.xi || nozzle.delay != now.delay)
+      throw Error("this policy observes one nozzle: its environment cannot change it");
+  } else if (nozzle.delay > spec_.delay) {
+    throw Error(fmt::format("nozzle delay {} is above the policy's largest, {}", nozzle.delay,
+                            spec_.delay));
+  }
+  nozzle_[slot] = nozzle;
+  const std::vector<double> reset = ResolvedDefaultMixture(nozzle, n_);
+  std::copy(reset.begin(), reset.end(), default_.begin() + static_cast<std::ptrdiff_t>(slot) * n_);
 }
 
 void BatchEnv::Start(int slot, const Sequence& sequence, std::int64_t begin, std::int64_t end,
@@ -64,7 +86,9 @@ void BatchEnv::Start(int slot, const Sequence& sequence, std::int64_t begin, std
   if (state) {
     std::copy(state, state + state_size_, s);
   } else {
-    for (int r = 0; r <= delay_; ++r) std::copy(default_.begin(), default_.end(), s + r * n_);
+    const double* reset = default_.data() + static_cast<std::size_t>(slot) * n_;
+    std::fill(s, s + state_size_, 0.0);  // rows past the slot's delay stay 0
+    for (int r = 0; r <= nozzle_[slot].delay; ++r) std::copy(reset, reset + n_, s + r * n_);
   }
   if (!done(slot)) Observe(slot);
 }
@@ -75,16 +99,28 @@ void BatchEnv::Command(int slot, const float* a, double* u) const {
   // plus the action.
   double z[kMaxMaterials];
   const Sequence& q = seq_[slot];
-  // The shift rule's command: the inverse of the pixel u_t first reaches.
-  const double* base = q.inverse + std::min(t_[slot] + delay_, q.length - 1) * n;
-  if (spec_.action == ActionMode::kResidual) {
-    for (int i = 0; i < n; ++i) u[i] = base[i] + static_cast<double>(a[i]);
-    ProjectToSimplex(u, n);
-    return;
+  const int delay = nozzle_[slot].delay;
+  if (spec_.action == ActionMode::kDelayResidual) {
+    const double* d = delay_command(slot);
+    const double g = gate_[slot];
+    if (g == 0.0) {  // the deadbeat is exact over the window: delay's command itself
+      std::copy(d, d + n, u);
+      return;
+    }
+    for (int i = 0; i < n; ++i)
+      z[i] = std::log(d[i] + kResidualLogEps) + g * static_cast<double>(a[i]);
+  } else {
+    // The shift rule's command: the inverse of the pixel u_t first reaches.
+    const double* base = q.inverse + std::min(t_[slot] + delay, q.length - 1) * n;
+    if (spec_.action == ActionMode::kResidual) {
+      for (int i = 0; i < n; ++i) u[i] = base[i] + static_cast<double>(a[i]);
+      ProjectToSimplex(u, n);
+      return;
+    }
+    for (int i = 0; i < n; ++i)
+      z[i] = static_cast<double>(a[i]) +
+             (spec_.action == ActionMode::kResidualLog ? std::log(base[i] + kResidualLogEps) : 0.0);
   }
-  for (int i = 0; i < n; ++i)
-    z[i] = static_cast<double>(a[i]) +
-           (spec_.action == ActionMode::kResidualLog ? std::log(base[i] + kResidualLogEps) : 0.0);
   double mx = z[0];
   for (int i = 1; i < n; ++i) mx = std::max(mx, z[i]);
   double sum = 0;
@@ -99,13 +135,15 @@ const double* BatchEnv::Mix(int slot, const double* u) {
   const int n = n_;
   double* s = state_.data() + static_cast<std::size_t>(slot) * state_size_;
   double* chamber = s;
+  const int delay = nozzle_[slot].delay;
+  const double xi = nozzle_[slot].xi;
   // The command mixed in now: the oldest pending one, or u itself without delay (the
   // arithmetic of NozzleState::Step).
-  const double* src = delay_ > 0 ? s + n : u;
-  nozzle_kernel::MixInPlace(chamber, src, n, keep_, xi_);
-  if (delay_ > 0) {
-    std::memmove(s + n, s + 2 * n, sizeof(double) * static_cast<std::size_t>((delay_ - 1) * n));
-    std::copy(u, u + n, s + static_cast<std::size_t>(delay_) * n);
+  const double* src = delay > 0 ? s + n : u;
+  nozzle_kernel::MixInPlace(chamber, src, n, 1.0 - xi, xi);
+  if (delay > 0) {
+    std::memmove(s + n, s + 2 * n, sizeof(double) * static_cast<std::size_t>((delay - 1) * n));
+    std::copy(u, u + n, s + static_cast<std::size_t>(delay) * n);
   }
   return chamber;
 }
@@ -169,8 +207,36 @@ void BatchEnv::Step(const float* actions, double* commands, double* deposited, f
 void BatchEnv::PredictedChamber(int slot, double* m) const {
   const int n = n_;
   const double* s = state_.data() + static_cast<std::size_t>(slot) * state_size_;
+  const double xi = nozzle_[slot].xi;
   std::copy(s, s + n, m);
-  for (int r = 1; r <= delay_; ++r) nozzle_kernel::MixInPlace(m, s + r * n, n, keep_, xi_);
+  for (int r = 1; r <= nozzle_[slot].delay; ++r)
+    nozzle_kernel::MixInPlace(m, s + r * n, n, 1.0 - xi, xi);
+}
+
+void BatchEnv::DelayInputs(int slot) {
+  const int n = n_;
+  const Sequence& q = seq_[slot];
+  const double xi = nozzle_[slot].xi, keep = 1.0 - xi;
+  const std::int64_t s = t_[slot] + nozzle_[slot].delay;  // the pixel u_t first reaches
+  double* d = base_.data() + static_cast<std::size_t>(slot) * n;
+  if (s >= q.length) {  // reaches none: the last inverse, as the delay controller issues
+    std::copy_n(q.inverse + (q.length - 1) * n, n, d);
+    gate_[slot] = 0.0;
+    return;
+  }
+  double p[kMaxMaterials];
+  PredictedChamber(slot, p);
+  DelayStep(km_, p, q.inverse + s * n, q.lab + s * 3, n, xi, 1.0, d);
+  // The most negative deadbeat entry over the window, the chamber tracking the targets.
+  double worst = 0.0;
+  const std::int64_t last = std::min<std::int64_t>(q.length, s + window_);
+  for (std::int64_t k = s; k < last; ++k) {
+    const double* w = q.inverse + k * n;
+    const double* before = k == s ? p : q.inverse + (k - 1) * n;
+    for (int i = 0; i < n; ++i) worst = std::max(worst, -nozzle_kernel::Deadbeat(keep, before[i], xi, w[i]));
+  }
+  constexpr double kRounding = 1e-12;  // as the delay rule's feasibility test
+  gate_[slot] = worst <= kRounding ? 0.0 : std::min(1.0, worst / kGateScale);
 }
 
 void BatchEnv::Observe(int slot) {
@@ -178,15 +244,27 @@ void BatchEnv::Observe(int slot) {
   const Sequence& q = seq_[slot];
   const std::int64_t t = t_[slot];
   float* w = window_buf_.data() + static_cast<std::size_t>(slot) * window_size();
+  const std::int64_t first = t + offset_ + (spec_.nozzle_inputs ? nozzle_[slot].delay : 0);
   for (int j = 0; j < window_; ++j) {
-    const std::int64_t p = t + offset_ + j;
+    const std::int64_t p = first + j;
     const bool inside = p < q.length;
     for (int c = 0; c < 3; ++c) w[c * window_ + j] = inside ? q.lab[p * 3 + c] / kLabScale : 0.0f;
     if (spec_.observe_inverse)
       for (int i = 0; i < n; ++i)
         w[(3 + i) * window_ + j] = inside ? static_cast<float>(q.inverse[p * n + i]) : 0.0f;
   }
-  if (extra_ > 0) {
+  if (spec_.nozzle_inputs) {
+    DelayInputs(slot);
+    float* x = extra_buf_.data() + static_cast<std::size_t>(slot) * extra_;
+    double m[kMaxMaterials];
+    PredictedChamber(slot, m);
+    const double* d = delay_command(slot);
+    for (int i = 0; i < n; ++i) x[i] = static_cast<float>(m[i]);
+    for (int i = 0; i < n; ++i) x[n + i] = static_cast<float>(d[i]);
+    x[2 * n] = static_cast<float>(gate_[slot]);
+    x[2 * n + 1] = static_cast<float>(nozzle_[slot].xi);
+    x[2 * n + 2] = static_cast<float>(nozzle_[slot].delay) / kDelayInputScale;
+  } else if (extra_ > 0) {
     const double* s = state_.data() + static_cast<std::size_t>(slot) * state_size_;
     float* x = extra_buf_.data() + static_cast<std::size_t>(slot) * extra_;
     for (int k = 0; k < state_size_; ++k) x[k] = static_cast<float>(s[k]);

@@ -12,6 +12,20 @@
 //   extra   [(n + 2) N] (nozzle_state): the chamber M_{t-1}, the n pending commands oldest first
 //           (u_{t-n} .. u_{t-1}), and the predicted chamber M_{t+n-1}, which the pending
 //           commands alone determine: the chamber u_t mixes into.
+//
+// With nozzle_inputs the observation does not depend on the delay's size: the window's pixels
+// are p = t + n + offset + j (from the pixel u_t first reaches), and extra is [2 N + 3]: the
+// predicted chamber P = M_{t+n-1}, delay's command D (control/delay.h, feedback 1, for P and
+// pixel t + n), the gate g, xi and n / kDelayInputScale. From P on, the problem is the zero-delay
+// one (learn/expert.h), so n only shifts the window; each slot may have its own nozzle
+// (SetNozzle), up to the spec's delay.
+//
+// The gate (action delay_residual). With perfect tracking the deadbeat commands over the window
+// are d_0 = (w_s - (1 - xi) P) / xi and d_j = (w_{s+j} - (1 - xi) w_{s+j-1}) / xi (s = t + n,
+// w the inverse mixtures). If every one is on the simplex, delay's commands put every deposit of
+// the window exactly on target, which no plan can improve: g = 0 and the command is D itself.
+// Otherwise g = min(1, (the most negative entry's size) / kGateScale), a continuous measure of
+// how far the window is from what the deadbeat can follow.
 // Nothing is allocated after construction; slots are independent (no shared state).
 #pragma once
 #include <cstdint>
@@ -45,6 +59,16 @@ class BatchEnv {
   // Floats of nozzle state per slot: chamber then pending commands.
   int state_size() const { return state_size_; }
   const ObservationSpec& spec() const { return spec_; }
+
+  // Gives `slot` its own nozzle (spec nozzle_inputs, delay at most the spec's; otherwise only
+  // the constructor's nozzle is accepted). Takes effect at the next Start.
+  void SetNozzle(int slot, const NozzleParams& nozzle);
+  const NozzleParams& nozzle(int slot) const { return nozzle_[slot]; }
+  // delay_residual's gate and delay's command in the slot's current state (nozzle_inputs).
+  double gate(int slot) const { return gate_[slot]; }
+  const double* delay_command(int slot) const {
+    return base_.data() + static_cast<std::size_t>(slot) * n_;
+  }
 
   // Starts `slot` on `sequence` at step `begin`, stopping at `end` (<= length), from the
   // nozzle's reset state or, if `state` is non-null, from that state (state_size() doubles).
@@ -95,19 +119,22 @@ class BatchEnv {
   const double* Mix(int slot, const double* u);
   void Observe(int slot);
 
+  // The delay rule's command and the gate for the slot's state (nozzle_inputs).
+  void DelayInputs(int slot);
+
   ObservationSpec spec_;
   const KubelkaMunk& km_;
   int slots_ = 0;
   int n_ = 0;
-  int delay_ = 0;
   int window_ = 0;
   int offset_ = 0;
   int channels_ = 0;
   int extra_ = 0;
   int state_size_ = 0;
-  double xi_ = 0;
-  double keep_ = 0;
-  std::vector<double> default_;
+  std::vector<NozzleParams> nozzle_;  // per slot
+  std::vector<double> default_;       // per slot: its nozzle's reset mixture
+  std::vector<double> base_;          // per slot: delay's command (nozzle_inputs)
+  std::vector<double> gate_;          // per slot
   std::vector<Sequence> seq_;
   std::vector<std::int64_t> t_;
   std::vector<std::int64_t> end_;
@@ -128,5 +155,9 @@ inline constexpr int kMeanCommandSamples = 32;
 
 // Lab values are divided by this in observations.
 inline constexpr float kLabScale = 100.0f;
+
+// The infeasibility (most negative deadbeat entry over the window) at which the gate opens
+// fully: a mixture fraction of 2 %.
+inline constexpr double kGateScale = 0.02;
 
 }  // namespace fusedep::learn

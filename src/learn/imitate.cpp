@@ -37,7 +37,7 @@ using Clock = std::chrono::steady_clock;
 
 // imitation.csv and imitation.svg.
 void WriteCurve(const std::filesystem::path& run_dir, const std::vector<Row>& rows,
-                const Score& naive, const Score& shift) {
+                const Score& naive, const Score& shift, const Score& delay) {
   std::string csv = "round,samples,expert_share,rollout_de76,loss,val_de76,val_psnr,wall_seconds\n";
   CurveSeries de{"policy (validation)", "#c0392b", {}, {}, false};
   CurveSeries psnr{"policy (validation)", "#c0392b", {}, {}, false};
@@ -52,9 +52,10 @@ void WriteCurve(const std::filesystem::path& run_dir, const std::vector<Row>& ro
   const double x1 = rows.empty() ? 1.0 : std::max(1.0, static_cast<double>(rows.back().round));
   WriteCurveFiles(run_dir, "imitation", csv,
                   {ValidationPanel("Imitation: validation mean DeltaE76 (lower is better)",
-                                   "DAgger round", "DeltaE76", de, naive.de76, shift.de76, x1),
+                                   "DAgger round", "DeltaE76", de, naive.de76, shift.de76, delay.de76,
+                                   x1),
                    ValidationPanel("Imitation: validation PSNR (higher is better)", "DAgger round",
-                                   "PSNR (dB)", psnr, naive.psnr, shift.psnr, x1),
+                                   "PSNR (dB)", psnr, naive.psnr, shift.psnr, delay.psnr, x1),
                    CurvePanel{"Imitation loss, last epoch", "DAgger round", "DeltaE76", {loss}}});
 }
 
@@ -176,14 +177,16 @@ void LabelStates(ImitationRun& run, std::vector<double>& ustar, std::vector<doub
     if (run.env.done(e)) continue;
     const Crop& crop = run.crops[e];
     const std::int64_t len = static_cast<std::int64_t>(crop.lab.size() / 3);
-    const std::int64_t p = run.env.step(e) + run.setup.nozzle.delay;
+    const std::int64_t p = run.env.step(e) + crop.nozzle.delay;
     if (p >= len) continue;  // this command reaches no pixel
+    // Closed gate: the command is delay's whatever the network says, nothing to learn.
+    if (run.spec.action == ActionMode::kDelayResidual && run.env.gate(e) == 0.0) continue;
     try {
       double m[kMaxMaterials];
       run.env.PredictedChamber(e, m);
       const std::int64_t count = std::min<std::int64_t>(run.c.expert_horizon, len - p);
       ExpertCommand(
-          run.setup.km, run.c.xi,
+          run.setup.km, crop.nozzle.xi,
           std::span<const float>(crop.lab.data() + p * 3, static_cast<std::size_t>(count) * 3),
           std::span<const double>(crop.inverse.data() + p * n, static_cast<std::size_t>(count) * n),
           std::span<const double>(m, n), expert, ustar.data() + e * n,
@@ -204,10 +207,12 @@ RoundRollout Rollout(ImitationRun& run, double beta) {
   const TrainConfig& c = run.c;
   const int n = run.setup.km.materials(), E = c.imitation_crops, X = run.env.extra_size();
   const bool log_residual = run.spec.action == ActionMode::kResidualLog;
+  const bool delay_residual = run.spec.action == ActionMode::kDelayResidual;
   BatchEnv& env = run.env;
   for (int e = 0; e < E; ++e) {
     SampleCrop(run.setup, run.rng, run.crops[e]);
     const auto steps = static_cast<std::int64_t>(run.crops[e].lab.size() / 3);
+    env.SetNozzle(e, run.crops[e].nozzle);
     env.Start(e, {run.crops[e].lab.data(), run.crops[e].inverse.data(), steps}, 0, steps);
   }
   const ActorKernel kernel(run.spec, c.network, run.model->ExportActor());
@@ -234,11 +239,13 @@ RoundRollout Rollout(ImitationRun& run, double beta) {
         f.insert(f.end(), w.begin(), w.end());
         const float* x = env.extra() + static_cast<std::size_t>(e) * X;
         f.insert(f.end(), x, x + X);
-        const double* base =
-            crop.inverse.data() + std::min(t + run.setup.nozzle.delay, len - 1) * n;
+        const double* base = delay_residual ? env.delay_command(e)
+                                             : crop.inverse.data() +
+                                                   std::min(t + crop.nozzle.delay, len - 1) * n;
         for (int i = 0; i < n; ++i)
-          f.push_back(log_residual ? static_cast<float>(std::log(base[i] + kResidualLogEps))
-                                   : 0.0f);
+          f.push_back(log_residual || delay_residual
+                          ? static_cast<float>(std::log(base[i] + kResidualLogEps))
+                          : 0.0f);
         for (int i = 0; i < n; ++i) f.push_back(static_cast<float>(ustar[e * n + i]));
         for (int i = 0; i < n * n; ++i)
           f.push_back(static_cast<float>(q[static_cast<std::size_t>(e) * n * n + i]));
@@ -285,7 +292,10 @@ double Fit(ImitationRun& run) {
       const torch::Tensor z0 = t.slice(1, W + X, W + X + n);
       const torch::Tensor target = t.slice(1, W + X + n, W + X + 2 * n);
       const torch::Tensor qm = t.slice(1, W + X + 2 * n, S).reshape({b, n, n});
-      const torch::Tensor u = torch::softmax(z0 + run.model->actor->forward(w, x), 1);
+      torch::Tensor a = run.model->actor->forward(w, x);
+      // delay_residual: the correction scaled by the gate (BatchEnv's extra, after P and D).
+      if (run.spec.action == ActionMode::kDelayResidual) a = a * x.slice(1, 2 * n, 2 * n + 1);
+      const torch::Tensor u = torch::softmax(z0 + a, 1);
       const torch::Tensor d = u - target;
       const torch::Tensor quad =
           torch::matmul(torch::matmul(d.unsqueeze(1), qm), d.unsqueeze(2)).reshape({b});
@@ -319,7 +329,7 @@ void SaveRound(ImitationRun& run, const std::vector<float>& fresh) {
   meta.best = run.best;
   meta.rows = run.rows;
   WriteFileAtomically(run.checkpoint_path(), PackImitationCheckpoint(meta, torch_bytes));
-  WriteCurve(run.run_dir, run.rows, run.setup.naive, run.setup.shift);
+  WriteCurve(run.run_dir, run.rows, run.setup.naive, run.setup.shift, run.setup.delay);
 }
 
 // One round: rollout and labels, the fit, validation (keeping the best), the files. Returns the
@@ -335,7 +345,7 @@ Row RunRound(ImitationRun& run, double& rollout_seconds, std::int64_t& labels) {
   const double loss_sum = Fit(run);
 
   const ActorKernel fitted(run.spec, run.c.network, run.model->ExportActor());
-  const Score s = ScorePolicy(fitted, {}, run.spec, run.setup.km, run.setup.nozzle,
+  const Score s = ScorePolicy(fitted, {}, run.spec, run.setup.km,
                               run.setup.validation, run.c.threads);
   ++run.round;
   if (s.de76 < run.best.de76) {
@@ -388,7 +398,7 @@ ImitationResult Imitate(const TrainingSetup& setup, const std::filesystem::path&
     progress(p);
   }
   if (!run.rows.empty())  // also after a resume that had nothing left to do
-    WriteCurve(run_dir, run.rows, setup.naive, setup.shift);
+    WriteCurve(run_dir, run.rows, setup.naive, setup.shift, setup.delay);
   ImitationResult result;
   result.rounds = run.round;
   result.finished = run.round >= c.imitation_rounds;

@@ -37,6 +37,8 @@ class LearnedController : public Controller {
   }
 
   std::vector<std::string> Warnings(const Job& job) const override {
+    // A policy with nozzle inputs drives any nozzle of its range (CheckCompatible refuses others).
+    if (policy_.info().observation.nozzle_inputs) return {};
     if (std::abs(policy_.info().xi - job.nozzle.xi) <= 1e-9) return {};
     return {fmt::format(
         "the policy was trained for xi {} and the nozzle has xi {}: it will run, but it is tuned "

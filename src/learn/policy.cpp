@@ -54,6 +54,11 @@ json InfoToJson(const PolicyInfo& info, const std::vector<TensorData>& tensors) 
   j["window_offset"] = o.window_offset;
   j["nozzle_state"] = o.nozzle_state;
   j["observe_inverse"] = o.observe_inverse;
+  if (o.nozzle_inputs) {  // written only where it matters, so older policies' files are unchanged
+    j["nozzle_inputs"] = true;
+    j["nozzle_range"] = {{"xi", {info.range.xi_min, info.range.xi_max}},
+                         {"delay", {info.range.delay_min, info.range.delay_max}}};
+  }
   j["action"] = ToString(o.action);
   j["channels"] = info.network.channels;
   j["hidden"] = info.network.hidden;
@@ -81,6 +86,7 @@ PolicyInfo InfoFromJson(const JsonField& j) {
   o.window_offset = IntIn(j["window_offset"], 0, 256);
   o.nozzle_state = j["nozzle_state"].Bool();
   o.observe_inverse = j["observe_inverse"].Bool();
+  o.nozzle_inputs = j["nozzle_inputs"].present() && j["nozzle_inputs"].Bool();
   o.action = ParseActionMode(j["action"].String());
   info.network.activation = ParseActivation(j["activation"].String());
   info.mean_command = j["mean_command"].Bool();
@@ -92,6 +98,20 @@ PolicyInfo InfoFromJson(const JsonField& j) {
   for (std::size_t k = 0; k < 3; ++k) info.network.channels.push_back(IntIn(channels[k], 1, 1024));
   info.xi = j["xi"].Number();
   if (!(info.xi > 0 && info.xi <= 1)) throw Error("metadata field \"xi\" is outside (0, 1]");
+  info.range = {info.xi, info.xi, o.delay, o.delay};
+  if (o.nozzle_inputs) {
+    const JsonField range = j["nozzle_range"];
+    const JsonField xi = range["xi"], delay = range["delay"];
+    if (xi.size() != 2 || delay.size() != 2)
+      throw Error("metadata field \"nozzle_range\" must give xi and delay as [lo, hi]");
+    info.range.xi_min = xi[0].Number(), info.range.xi_max = xi[1].Number();
+    info.range.delay_min = IntIn(delay[0], 0, o.delay), info.range.delay_max = IntIn(delay[1], 0, o.delay);
+    if (!(info.range.xi_min > 0 && info.range.xi_min <= info.range.xi_max && info.range.xi_max <= 1) ||
+        info.range.delay_min > info.range.delay_max)
+      throw Error("metadata field \"nozzle_range\" is not a range inside xi (0, 1]");
+  }
+  if (o.action == ActionMode::kDelayResidual && !o.nozzle_inputs)
+    throw Error("metadata: action delay_residual needs nozzle_inputs");
   // Optional: names that are not strings are skipped, as policies written before them had none.
   const JsonField names = j["material_names"];
   if (names.present() && names.value().is_array())
@@ -148,6 +168,15 @@ void Policy::CheckCompatible(int materials, const NozzleParams& nozzle) const {
         "the policy was trained for {} materials, the printer has {}: train a policy for these "
         "materials (fusedep train), or plan with delay or optimal, which work with any",
         o.materials, materials));
+  if (o.nozzle_inputs) {
+    if (!impl_->info.range.Contains(nozzle))
+      throw Error(fmt::format(
+          "the policy was trained for nozzles with {}, the printer's nozzle has xi {:g} and delay "
+          "{} steps: train a policy for this nozzle (fusedep train with xi_range and "
+          "delay_range), or plan with delay or optimal, which work with any",
+          impl_->info.range.ToString(), nozzle.xi, nozzle.delay));
+    return;
+  }
   if (o.nozzle_state && nozzle.delay != o.delay)
     throw Error(fmt::format(
         "the policy observes a nozzle with delay {}, the printer's delay is {}: train a policy "

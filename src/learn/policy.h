@@ -43,6 +43,10 @@ struct PolicyInfo {
   ObservationSpec observation;  // materials, window, offset, flags, action mode, delay
   NetworkSpec network;
   double xi = 0.6;  // the nozzle the policy was trained for
+  // The nozzles it was trained for (file field "nozzle_range"; files without one: xi and, when
+  // the nozzle state is observed, the delay). With observation.nozzle_inputs the learned
+  // planner refuses a nozzle outside it.
+  NozzleRange range;
   // Deterministic commands are the stochastic policy's mean command (BatchEnv::SetMeanCommand)
   // rather than the command of the mean action.
   bool mean_command = true;
@@ -73,8 +77,9 @@ class Policy {
 
   const PolicyInfo& info() const;
 
-  // Throws Error if the policy cannot drive this printer: a different number of materials, or
-  // (when it observes the nozzle state) a different delay.
+  // Throws Error if the policy cannot drive this printer: a different number of materials, a
+  // nozzle outside its range (nozzle_inputs) or (when it observes the nozzle state without
+  // nozzle inputs) a different delay.
   void CheckCompatible(int materials, const NozzleParams& nozzle) const;
 
   // The command sequence (T x N, path order) for path-ordered targets (T x 3 CIELAB, the

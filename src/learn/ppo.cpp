@@ -67,7 +67,7 @@ std::string RowCsv(const Row& r) {
 }
 
 void WriteCurve(const std::filesystem::path& run_dir, const std::vector<Row>& rows,
-                const Score& naive, const Score& shift) {
+                const Score& naive, const Score& shift, const Score& delay) {
   CurveSeries val{"policy (validation)", "#c0392b", {}, {}, false};
   CurveSeries reward{"mean reward (training)", "#2471a3", {}, {}, false};
   CurveSeries psnr{"policy (validation)", "#c0392b", {}, {}, false};
@@ -89,9 +89,9 @@ void WriteCurve(const std::filesystem::path& run_dir, const std::vector<Row>& ro
   WriteCurveFiles(
       run_dir, "curve", csv,
       {ValidationPanel("Validation mean DeltaE76 (lower is better)", "environment steps",
-                       "DeltaE76", val, naive.de76, shift.de76, x1),
+                       "DeltaE76", val, naive.de76, shift.de76, delay.de76, x1),
        ValidationPanel("Validation PSNR (higher is better)", "environment steps", "PSNR (dB)", psnr,
-                       naive.psnr, shift.psnr, x1),
+                       naive.psnr, shift.psnr, delay.psnr, x1),
        CurvePanel{"Training reward per step", "environment steps", "-DeltaE76", {reward}}});
 }
 
@@ -166,6 +166,7 @@ struct PpoRun {
   void NewCrop(int e) {
     slots[e] = SampleCrop(setup, rng, crops[e]);
     const auto steps = static_cast<std::int64_t>(crops[e].lab.size() / 3);
+    env.SetNozzle(e, crops[e].nozzle);
     env.Start(e, {crops[e].lab.data(), crops[e].inverse.data(), steps}, 0, steps);
   }
   double Elapsed() const {
@@ -204,7 +205,7 @@ Score ValidatePolicy(PpoRun& run) {
   const TrainConfig& c = run.setup.config;
   const ActorKernel kernel(run.spec, c.network, run.model->ExportActor());
   run.last_val = ScorePolicy(kernel, MakePolicy(run, Score{}).Sigma(), run.spec, run.setup.km,
-                             run.setup.nozzle, run.setup.validation, c.threads);
+                             run.setup.validation, c.threads);
   return run.last_val;
 }
 
@@ -680,7 +681,7 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
     run.rows.push_back(r);
     if (run.iteration % config.checkpoint_every == 0 || run.iteration == stop) {
       SaveCheckpoint(run);
-      WriteCurve(run_dir, run.rows, setup.naive, setup.shift);
+      WriteCurve(run_dir, run.rows, setup.naive, setup.shift, setup.delay);
       MakePolicy(run, run.last_val).Save(run_dir / "policy.pt");
     }
     if (!progress) continue;
@@ -700,7 +701,7 @@ TrainResult Train(const TrainConfig& config_in, const std::filesystem::path& run
     progress(p);
   }
   if (!run.rows.empty() && run.iteration == first_iteration)
-    WriteCurve(run_dir, run.rows, setup.naive, setup.shift);
+    WriteCurve(run_dir, run.rows, setup.naive, setup.shift, setup.delay);
 
   TrainResult result = FinalResult(run, imitation_rounds);
   if (result.finished) Finish(run, result, progress);

@@ -43,14 +43,14 @@ Score ScoreDeposits(const KubelkaMunk& km, const std::vector<Crop>& crops,
   return s;
 }
 
-// The naive controller or (shift) the delay controller without feedback, which is exactly the
-// shift rule u_t = inverse_{t+n}, on the crops.
-Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
-                    const std::vector<Crop>& crops, bool shift) {
+// The naive controller, or the delay controller without feedback (exactly the shift rule
+// u_t = inverse_{t+n}) or with it, on the crops.
+Score ScoreBaseline(const KubelkaMunk& km, const std::vector<Crop>& crops, Baseline baseline) {
   const int n = km.materials();
   ControllerOptions options;
-  options.delay.feedback = 0.0;
-  const std::unique_ptr<Controller> controller = MakeController(shift ? "delay" : "naive", options);
+  options.delay.feedback = baseline == Baseline::kDelay ? 1.0 : 0.0;
+  const std::unique_ptr<Controller> controller =
+      MakeController(baseline == Baseline::kNaive ? "naive" : "delay", options);
   std::vector<std::vector<double>> deposited(crops.size());
   for (std::size_t c = 0; c < crops.size(); ++c) {
     Job job;  // the crop's steps, already in serpentine order, each counting the same
@@ -59,27 +59,28 @@ Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
     job.inverse = Mixtures(crops[c].inverse.size() / static_cast<std::size_t>(n), n);
     job.inverse.w = crops[c].inverse;
     job.km = &km;
-    job.nozzle = nozzle;
+    job.nozzle = crops[c].nozzle;
     const Mixtures u = controller->Plan(job);
     deposited[c].resize(u.w.size());
-    NozzleForward<double>(nozzle, n, u.w, deposited[c]);
+    NozzleForward<double>(crops[c].nozzle, n, u.w, deposited[c]);
   }
   return ScoreDeposits(km, crops, deposited);
 }
 
 // The deterministic policy (kernel means) on the crops, all stepped together.
 Score ScorePolicy(const ActorKernel& kernel, const std::vector<float>& sigma,
-                  const ObservationSpec& spec, const KubelkaMunk& km, const NozzleParams& nozzle,
+                  const ObservationSpec& spec, const KubelkaMunk& km,
                   const std::vector<Crop>& crops, int threads) {
   const int n = km.materials();
   const int e_count = static_cast<int>(crops.size());
   if (e_count == 0) return {};
-  BatchEnv env(spec, km, nozzle, e_count);
+  BatchEnv env(spec, km, crops[0].nozzle, e_count);
   env.SetMeanCommand(sigma);
   std::vector<std::vector<double>> deposited(crops.size());
   for (int e = 0; e < e_count; ++e) {
     const auto steps = static_cast<std::int64_t>(crops[e].lab.size() / 3);
     deposited[e].assign(static_cast<std::size_t>(steps) * n, 0.0);
+    env.SetNozzle(e, crops[e].nozzle);
     env.Start(e, {crops[e].lab.data(), crops[e].inverse.data(), steps}, 0, steps);
   }
   std::vector<float> mean(static_cast<std::size_t>(e_count) * n);

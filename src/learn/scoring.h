@@ -28,15 +28,20 @@ struct Score {
 Score ScoreDeposits(const KubelkaMunk& km, const std::vector<Crop>& crops,
                     const std::vector<std::vector<double>>& deposited);
 
-// The naive controller (u_t = inverse_t) or, with `shift`, the shift rule (u_t = inverse_{t+n}:
-// the delay controller with feedback 0) on the crops, each printed along its serpentine.
-Score ScoreBaseline(const KubelkaMunk& km, const NozzleParams& nozzle,
-                    const std::vector<Crop>& crops, bool shift);
+// The baselines a policy is scored against.
+enum class Baseline {
+  kNaive,  // u_t = inverse_t
+  kShift,  // the shift rule u_t = inverse_{t+n}: the delay controller with feedback 0
+  kDelay,  // the delay controller (feedback 1)
+};
+
+// A baseline on the crops, each printed along its serpentine with its own nozzle.
+Score ScoreBaseline(const KubelkaMunk& km, const std::vector<Crop>& crops, Baseline baseline);
 
 // The deterministic policy (kernel means; `sigma` non-empty: the mean command) on the crops, all
-// stepped together.
+// stepped together, each with its own nozzle.
 Score ScorePolicy(const ActorKernel& kernel, const std::vector<float>& sigma,
-                  const ObservationSpec& spec, const KubelkaMunk& km, const NozzleParams& nozzle,
+                  const ObservationSpec& spec, const KubelkaMunk& km,
                   const std::vector<Crop>& crops, int threads);
 
 }  // namespace fusedep::learn

@@ -18,7 +18,7 @@ Materials LoadRunMaterials(const TrainConfig& config) {
 }
 
 TrainConfig Completed(TrainConfig config, const Materials& materials) {
-  config.observation.delay = config.delay;
+  config.observation.delay = config.Range().delay_max;
   config.observation.materials = materials.size();
   Validate(config);
   return config;
@@ -59,9 +59,21 @@ void TrainingSetup::LoadData(const std::function<void(const std::string&)>& stag
                              ProceduralImage(s, config.validation_crop, config.validation_crop),
                              fmt::format("validation-{}", s), config.threads));
     one.CutCrop(0, 0, 0, config.validation_crop, config.validation_crop, validation[v]);
+    Rng nozzle_rng(s ^ 0x6e6f7a7a6c65ull);  // the crop's nozzle, from its own seed
+    validation[v].nozzle = DrawNozzle(nozzle_rng);
   }
-  naive = ScoreBaseline(km, nozzle, validation, false);
-  shift = ScoreBaseline(km, nozzle, validation, true);
+  naive = ScoreBaseline(km, validation, Baseline::kNaive);
+  shift = ScoreBaseline(km, validation, Baseline::kShift);
+  delay = ScoreBaseline(km, validation, Baseline::kDelay);
+}
+
+NozzleParams TrainingSetup::DrawNozzle(Rng& rng) const {
+  const NozzleRange range = config.Range();
+  if (range.Single()) return nozzle;  // no draw: the streams of one-nozzle runs are unchanged
+  NozzleParams out = nozzle;
+  out.xi = range.xi_min + (range.xi_max - range.xi_min) * rng.Uniform();
+  out.delay = rng.Int(range.delay_min, range.delay_max);
+  return out;
 }
 
 CropPlace SampleCrop(const TrainingSetup& setup, Rng& rng, Crop& out) {
@@ -72,6 +84,7 @@ CropPlace SampleCrop(const TrainingSetup& setup, Rng& rng, Crop& out) {
   place.x0 = rng.Int(0, img.width - crop);
   place.y0 = rng.Int(0, img.height - crop);
   setup.data.CutCrop(static_cast<std::size_t>(place.image), place.x0, place.y0, crop, crop, out);
+  out.nozzle = setup.DrawNozzle(rng);
   return place;
 }
 
@@ -80,6 +93,7 @@ PolicyInfo TrainedPolicyInfo(const TrainingSetup& setup, std::string summary) {
   info.observation = setup.config.observation;
   info.network = setup.config.network;
   info.xi = setup.config.xi;
+  info.range = setup.config.Range();
   info.mean_command = setup.config.mean_command;
   info.material_names = setup.materials.Names();
   info.config_json = setup.config_json;
@@ -88,7 +102,8 @@ PolicyInfo TrainedPolicyInfo(const TrainingSetup& setup, std::string summary) {
 }
 
 CurvePanel ValidationPanel(std::string title, std::string x_label, std::string y_label,
-                           CurveSeries policy, double naive, double shift, double x1) {
+                           CurveSeries policy, double naive, double shift, double delay,
+                           double x1) {
   auto line = [&](const char* label, const char* color, double y) {
     return CurveSeries{label, color, {0.0, x1}, {y, y}, true};
   };
@@ -96,7 +111,8 @@ CurvePanel ValidationPanel(std::string title, std::string x_label, std::string y
       std::move(title),
       std::move(x_label),
       std::move(y_label),
-      {std::move(policy), line("naive", "#7f8c8d", naive), line("shift rule", "#27ae60", shift)}};
+      {std::move(policy), line("naive", "#7f8c8d", naive), line("shift rule", "#27ae60", shift),
+       line("delay", "#8e44ad", delay)}};
 }
 
 void WriteCurveFiles(const std::filesystem::path& dir, const std::string& stem,

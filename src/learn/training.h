@@ -38,8 +38,12 @@ struct TrainingSetup {
   NozzleParams nozzle;
   Dataset data;
   std::vector<std::int64_t> usable;  // images at least a crop in size
-  std::vector<Crop> validation;
-  Score naive, shift;  // the baselines on the validation crops
+  std::vector<Crop> validation;  // each with its nozzle (DrawNozzle from the crop's seed)
+  Score naive, shift, delay;     // the baselines on the validation crops
+
+  // A nozzle of the configured range (TrainConfig::Range): `nozzle` itself without drawing when
+  // the range is one nozzle, else xi uniform and the delay a uniform integer (two draws).
+  NozzleParams DrawNozzle(Rng& rng) const;
 };
 
 // Where a training crop was cut from.
@@ -49,16 +53,17 @@ struct CropPlace {
 };
 
 // Draws a crop of the configured size (an image among the usable ones, then its corner: three
-// draws from `rng`, in that order) and cuts it into `out`.
+// draws from `rng`, in that order, then its nozzle: DrawNozzle) and cuts it into `out`.
 CropPlace SampleCrop(const TrainingSetup& setup, Rng& rng, Crop& out);
 
 // The info of a policy file written by training, with `summary` (JSON text) as its summary.
 PolicyInfo TrainedPolicyInfo(const TrainingSetup& setup, std::string summary);
 
-// A panel of a validation metric against training progress: the policy's series and the naive
-// and shift-rule baselines as dashed lines from x = 0 to `x1`.
+// A panel of a validation metric against training progress: the policy's series and the naive,
+// shift-rule and delay baselines as dashed lines from x = 0 to `x1`.
 CurvePanel ValidationPanel(std::string title, std::string x_label, std::string y_label,
-                           CurveSeries policy, double naive, double shift, double x1);
+                           CurveSeries policy, double naive, double shift, double delay,
+                           double x1);
 
 // Writes a curve's two files into `dir` atomically: STEM.csv (`csv`) and STEM.svg (the panels).
 void WriteCurveFiles(const std::filesystem::path& dir, const std::string& stem,
