@@ -174,6 +174,31 @@ TEST(ReportTest, TableHasThePaperLayoutAndTheFixtureNumbers) {
   EXPECT_NE(md.find("3 images at 64 px wide"), std::string::npos) << md;
 }
 
+// Win counts against delay, by hand: learned on alpha 24 / 0.69 / 5 against delay's 24 / 0.7 / 6
+// (PSNR tied: counts; SSIM lower; DeltaE76 lower: counts; not all three), on beta 27 / 0.9 / 8
+// against 26 / NaN / 8 (PSNR higher; no SSIM to compare; DeltaE76 tied: all three), none on
+// gamma (delay failed there).
+TEST(ReportTest, CountsPerImageWinsAgainstDelay) {
+  EvalReport r = Fixture();
+  r.controllers.push_back("learned");
+  r.images[0].runs.push_back(fusedep::Run("learned", 24, 0.69, 5, 4, 1));
+  r.images[1].runs.push_back(fusedep::Run("learned", 27, 0.9, 8, 4, 1));
+  r.images[2].runs.push_back(fusedep::Run("learned", 30, 0.9, 1, 1, 1));
+  const WinCount w = CountWins(r, "learned", "delay");
+  EXPECT_EQ(w.images, 2);
+  EXPECT_EQ(w.psnr, 2);
+  EXPECT_EQ(w.ssim, 0);
+  EXPECT_EQ(w.ssim_images, 1);
+  EXPECT_EQ(w.de76, 2);
+  EXPECT_EQ(w.all, 1);
+  const WinCount naive = CountWins(r, "naive", "delay");
+  EXPECT_EQ(naive.images, 2);
+  EXPECT_EQ(naive.psnr + naive.ssim + naive.de76 + naive.all, 0);
+  const std::string md = TableMarkdown(r);
+  EXPECT_TRUE(Holds(md, "| learned | 2 | 0 of 1 | 2 | 1 | 2 |"));
+  EXPECT_TRUE(Holds(md, "| naive | 0 | 0 of 1 | 0 | 0 | 2 |"));
+}
+
 TEST(ReportTest, CmyTargetColumnsTimeFactorAndPurges) {
   EvalReport r = Fixture();
   r.controllers.push_back("sublayer");

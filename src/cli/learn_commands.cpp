@@ -63,8 +63,9 @@ void RunTrain(const TrainArgs& a) {
       a.output, r.imitation_rounds, r.iterations, r.env_steps, r.seconds, r.policy.string());
   fmt::print(
       "  validation: policy PSNR {:.2f} dB / DeltaE76 {:.2f}; naive {:.2f} / {:.2f}; "
-      "shift rule {:.2f} / {:.2f}\n",
-      r.val_psnr, r.val_de76, r.naive_psnr, r.naive_de76, r.shift_psnr, r.shift_de76);
+      "shift rule {:.2f} / {:.2f}; delay {:.2f} / {:.2f}\n",
+      r.val_psnr, r.val_de76, r.naive_psnr, r.naive_de76, r.shift_psnr, r.shift_de76,
+      r.delay_psnr, r.delay_de76);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <fmt/ranges.h>
 
 #include <cctype>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -228,6 +229,27 @@ nlohmann::json ResultsJson(const EvalReport& report) {
   return j;
 }
 
+WinCount CountWins(const EvalReport& report, const std::string& controller,
+                   const std::string& baseline) {
+  WinCount w{controller, baseline};
+  for (const ImageEval& image : report.images) {
+    const ControllerRun* r = FindRun(image, controller);
+    const ControllerRun* b = FindRun(image, baseline);
+    if (!r || !b) continue;
+    ++w.images;
+    const bool psnr = r->scores.psnr >= b->scores.psnr;
+    const bool has_ssim = std::isfinite(r->scores.ssim) && std::isfinite(b->scores.ssim);
+    const bool ssim = !has_ssim || r->scores.ssim >= b->scores.ssim;
+    const bool de76 = r->scores.de76 <= b->scores.de76;
+    w.psnr += psnr;
+    w.ssim_images += has_ssim;
+    w.ssim += has_ssim && ssim;
+    w.de76 += de76;
+    w.all += psnr && ssim && de76;
+  }
+  return w;
+}
+
 std::string TableMarkdown(const EvalReport& report) {
   const std::vector<ControllerSummary> summary = Summarize(report);
   std::string md = fmt::format(
@@ -255,6 +277,21 @@ std::string TableMarkdown(const EvalReport& report) {
       "time factor: print time relative to one pass over the layer; purges: nozzle purges "
       "between passes.\n";
   if (report.images.empty() || report.controllers.empty()) return md;
+  const bool has_delay = std::find(report.controllers.begin(), report.controllers.end(),
+                                   "delay") != report.controllers.end();
+  if (has_delay && report.controllers.size() > 1) {
+    md +=
+        "\nPer-image comparison with delay: images where each method is at least as good as "
+        "delay (PSNR and SSIM not lower, mean \u0394E76 not higher), of the images both "
+        "printed:\n\n| Method | PSNR | SSIM | \u0394E76 | All three | Images |\n"
+        "| --- | ---: | ---: | ---: | ---: | ---: |\n";
+    for (const std::string& c : report.controllers) {
+      if (c == "delay") continue;
+      const WinCount w = CountWins(report, c, "delay");
+      md += fmt::format("| {} | {} | {} of {} | {} | {} | {} |\n", c, w.psnr, w.ssim,
+                        w.ssim_images, w.de76, w.all, w.images);
+    }
+  }
   md += "\nPSNR (dB) / SSIM per image (in brackets: against the CMY target):\n\n| Image |";
   for (const std::string& c : report.controllers) md += " " + c + " |";
   md += "\n| --- |";

@@ -106,13 +106,25 @@ struct EvalReport {
 // controller printed (failures excluded).
 std::vector<ControllerSummary> Summarize(const EvalReport& report);
 
+// Per-image comparison of a controller with a baseline over the images both printed: on how many
+// it is at least as good on PSNR, on SSIM (images with an SSIM only), on mean CIEDE76, and on
+// all three at once. A tie counts as at least as good.
+struct WinCount {
+  std::string controller, baseline;
+  int images = 0;  // printed by both
+  int psnr = 0, ssim = 0, ssim_images = 0, de76 = 0, all = 0;
+};
+WinCount CountWins(const EvalReport& report, const std::string& controller,
+                   const std::string& baseline);
+
 // results.json: settings, per image and controller the scores and seconds, per controller the
 // mean, std and n of each, and the skipped files and controllers. Non-finite numbers are null.
 nlohmann::json ResultsJson(const EvalReport& report);
 
 // table.md: the paper's Table I layout (method, PSNR, SSIM, PSNR std, SSIM std) with mean
 // CIEDE76, CIEDE2000, PSNR / SSIM / CIEDE76 against the CMY target, time factor, purges, seconds
-// and image count added, then PSNR / SSIM per image against each target.
+// and image count added, then (when delay ran) every other controller's per-image win counts
+// against delay (CountWins), then PSNR / SSIM per image against each target.
 std::string TableMarkdown(const EvalReport& report);
 
 // index.html: one self-contained page (inline CSS, no script, nothing from the network; images

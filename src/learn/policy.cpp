@@ -7,6 +7,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -315,48 +316,66 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
   local.segments = k_count;
   auto begin_of = [&](int k) { return std::min(steps, static_cast<std::int64_t>(k) * seg); };
 
-  BatchEnv env(impl_->info.observation, km, nozzle, k_count);
   const std::vector<float> sigma = Sigma();
-  env.SetMeanCommand(sigma);
-  std::vector<float> mean(static_cast<std::size_t>(k_count) * n);
-  std::vector<double> commands(static_cast<std::size_t>(k_count) * n);
-  auto all_done = [&] {
-    for (int k = 0; k < k_count; ++k)
-      if (!env.done(k)) return false;
-    return true;
-  };
-  const int state_size = env.state_size();
-
-  // Guesses of each segment's start state: the policy run over the warm-up before it.
+  const int state_size = BatchEnv(impl_->info.observation, km, nozzle, 1).state_size();
+  // Guesses of each segment's start state (the policy run over the warm-up before it), then the
+  // first run of every segment from its guess (segment 0 from the true reset state). The
+  // segments are split into one group per thread, each group stepped as one batch in its own
+  // environment: one parallel region for the whole rollout, not one per step.
   std::vector<double> guess(static_cast<std::size_t>(k_count) * state_size);
-  for (int k = 0; k < k_count; ++k)
-    env.Start(k, seq, std::max<std::int64_t>(0, begin_of(k) - options.warmup), begin_of(k));
-  while (!all_done()) {
-    Act(env.window(), env.extra(), k_count, mean.data(), threads);
-    env.Step(mean.data(), nullptr, nullptr, nullptr);
-  }
-  for (int k = 0; k < k_count; ++k) {
-    auto s = env.state(k);
-    std::copy(s.begin(), s.end(), guess.begin() + static_cast<std::ptrdiff_t>(k) * state_size);
-  }
-  // First run: every segment from its guess (segment 0 from the true reset state).
-  for (int k = 0; k < k_count; ++k)
-    env.Start(k, seq, begin_of(k), begin_of(k + 1),
-              k == 0 ? nullptr : guess.data() + static_cast<std::size_t>(k) * state_size);
-  std::vector<std::int64_t> at(k_count);
-  while (!all_done()) {
-    for (int k = 0; k < k_count; ++k) at[k] = env.step(k);
-    Act(env.window(), env.extra(), k_count, mean.data(), threads);
-    env.Step(mean.data(), commands.data(), nullptr, nullptr);
-    for (int k = 0; k < k_count; ++k)
-      if (at[k] < begin_of(k + 1))
-        std::copy(commands.begin() + k * n, commands.begin() + (k + 1) * n, out.row(at[k]).begin());
-  }
   std::vector<double> end_state(static_cast<std::size_t>(k_count) * state_size);
-  for (int k = 0; k < k_count; ++k) {
-    auto s = env.state(k);
-    std::copy(s.begin(), s.end(), end_state.begin() + static_cast<std::ptrdiff_t>(k) * state_size);
+  const int groups = std::min(threads, k_count);
+  auto group_begin = [&](int g) {
+    return static_cast<int>(static_cast<std::int64_t>(k_count) * g / groups);
+  };
+  std::exception_ptr failure;
+#pragma omp parallel for num_threads(groups) schedule(static, 1)
+  for (int g = 0; g < groups; ++g) {
+    try {
+      const int k0 = group_begin(g), count = group_begin(g + 1) - k0;
+      BatchEnv env(impl_->info.observation, km, nozzle, count);
+      env.SetMeanCommand(sigma);
+      std::vector<float> mean(static_cast<std::size_t>(count) * n);
+      std::vector<double> commands(static_cast<std::size_t>(count) * n);
+      std::vector<std::int64_t> at(static_cast<std::size_t>(count));
+      auto all_done = [&] {
+        for (int k = 0; k < count; ++k)
+          if (!env.done(k)) return false;
+        return true;
+      };
+      auto keep_states = [&](std::vector<double>& into) {
+        for (int k = 0; k < count; ++k) {
+          auto st = env.state(k);
+          std::copy(st.begin(), st.end(),
+                    into.begin() + static_cast<std::ptrdiff_t>(k0 + k) * state_size);
+        }
+      };
+      for (int k = 0; k < count; ++k)
+        env.Start(k, seq, std::max<std::int64_t>(0, begin_of(k0 + k) - options.warmup),
+                  begin_of(k0 + k));
+      while (!all_done()) {
+        Act(env.window(), env.extra(), count, mean.data(), 1);
+        env.Step(mean.data(), nullptr, nullptr, nullptr);
+      }
+      keep_states(guess);
+      for (int k = 0; k < count; ++k)
+        env.Start(k, seq, begin_of(k0 + k), begin_of(k0 + k + 1),
+                  k0 + k == 0 ? nullptr : guess.data() + static_cast<std::size_t>(k0 + k) * state_size);
+      while (!all_done()) {
+        for (int k = 0; k < count; ++k) at[k] = env.step(k);
+        Act(env.window(), env.extra(), count, mean.data(), 1);
+        env.Step(mean.data(), commands.data(), nullptr, nullptr);
+        for (int k = 0; k < count; ++k)
+          if (at[k] < begin_of(k0 + k + 1))
+            std::copy_n(commands.begin() + k * n, n, out.row(at[k]).begin());
+      }
+      keep_states(end_state);
+    } catch (...) {
+#pragma omp critical(fusedep_policy_rollout_failure)
+      failure = std::current_exception();
+    }
   }
+  if (failure) std::rethrow_exception(failure);
   // Repair, in path order: a segment whose guess was not the true start state is re-run from
   // the true state, beside a shadow nozzle that replays the first run's commands from the
   // guess; once both states agree bit for bit the rest of the first run is exact.

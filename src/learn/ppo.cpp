@@ -196,7 +196,9 @@ Policy MakePolicy(const PpoRun& run, const Score& last) {
   const json summary = {{"iterations", run.iteration}, {"env_steps", run.env_steps},
                         {"val_de76", last.de76},       {"val_psnr", last.psnr},
                         {"naive_de76", naive.de76},    {"naive_psnr", naive.psnr},
-                        {"shift_de76", shift.de76},    {"shift_psnr", shift.psnr}};
+                        {"shift_de76", shift.de76},    {"shift_psnr", shift.psnr},
+                        {"delay_de76", run.setup.delay.de76},
+                        {"delay_psnr", run.setup.delay.psnr}};
   return Policy(TrainedPolicyInfo(run.setup, summary.dump(2)), run.model->ExportActor());
 }
 
@@ -534,6 +536,8 @@ TrainResult EarlyResult(const TrainingSetup& setup, const ImitationResult& ir) {
   early.naive_psnr = setup.naive.psnr;
   early.shift_de76 = setup.shift.de76;
   early.shift_psnr = setup.shift.psnr;
+  early.delay_de76 = setup.delay.de76;
+  early.delay_psnr = setup.delay.psnr;
   early.val_de76 = ir.best.de76;
   early.val_psnr = ir.best.psnr;
   return early;
@@ -547,6 +551,8 @@ TrainResult FinalResult(const PpoRun& run, int imitation_rounds) {
   result.naive_psnr = naive.psnr;
   result.shift_de76 = shift.de76;
   result.shift_psnr = shift.psnr;
+  result.delay_de76 = run.setup.delay.de76;
+  result.delay_psnr = run.setup.delay.psnr;
   result.iterations = run.iteration;
   result.imitation_rounds = imitation_rounds;
   result.env_steps = run.env_steps;
@@ -567,7 +573,8 @@ void Finish(const PpoRun& run, TrainResult& result, const TrainProgressFn& progr
   const json summary = {
       {"iterations", run.iteration}, {"env_steps", run.env_steps}, {"wall_seconds", result.seconds},
       {"val_de76", last.de76},       {"val_psnr", last.psnr},      {"naive_de76", naive.de76},
-      {"naive_psnr", naive.psnr},    {"shift_de76", shift.de76},   {"shift_psnr", shift.psnr}};
+      {"naive_psnr", naive.psnr},    {"shift_de76", shift.de76},   {"shift_psnr", shift.psnr},
+      {"delay_de76", run.setup.delay.de76}, {"delay_psnr", run.setup.delay.psnr}};
   WriteFileAtomically(run.run_dir / "summary.json", summary.dump(2) + "\n");
   if (!progress) return;
   TrainProgress p;

@@ -77,6 +77,7 @@ struct TrainResult {
   double val_de76 = 0, val_psnr = 0;
   double naive_de76 = 0, naive_psnr = 0;
   double shift_de76 = 0, shift_psnr = 0;
+  double delay_de76 = 0, delay_psnr = 0;
   std::filesystem::path policy;  // run_dir / "policy.pt" when finished
 };
 
