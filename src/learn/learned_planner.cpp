@@ -5,7 +5,6 @@
 // The policy sees the targets ahead and the nozzle state, not the job's weights: it plans every
 // step as if it counted (a policy trained with weights would need them in its state).
 #include <fmt/format.h>
-#include <cstdlib>
 
 #include <cmath>
 #include <filesystem>
@@ -32,11 +31,7 @@ class LearnedController : public Controller {
     PolicyRunOptions run;
     run.threads = threads_;
     if (progress) progress(0.0, "");
-    PolicyRunStats st;
-    Mixtures u = policy_.Commands(job.target_lab, job.inverse, *job.km, job.nozzle, run, &st);
-    if (std::getenv("FUSEDEP_DEBUG_STATS"))
-      fmt::print(stderr, "segments {} rerun {} rerun_steps {} unconverged {}\n", st.segments,
-                 st.rerun_segments, st.rerun_steps, st.unconverged);
+    Mixtures u = policy_.Commands(job.target_lab, job.inverse, *job.km, job.nozzle, run);
     if (progress) progress(1.0, "");
     return u;
   }
