@@ -23,7 +23,7 @@ FUZZ_SECONDS ?= 300
 FUZZ_SMOKE_SECONDS ?= 3
 CCACHE := $(shell command -v ccache 2>/dev/null)
 
-.PHONY: all deps build run test bench clean eval regression-figures fuzz-build fuzz fuzz-smoke \
+.PHONY: all deps build run test bench clean eval eval-learned regression-figures fuzz-build fuzz fuzz-smoke \
   format-check paint-demo
 
 all: build
@@ -74,6 +74,11 @@ format-check: deps
 
 bench: build
 	@for b in $(BUILD)/bench_*; do echo "== $$b"; $$b; done
+
+# make eval-learned: learned vs delay vs optimal on data/eval and held-out procedural images at
+# 64, 256 and 512 px, and on the nozzle grid (scripts/eval-learned.sh; out/eval-learned/summary.md).
+eval-learned: build
+	@bash scripts/eval-learned.sh $(BUILD) out/eval-learned
 
 eval: build
 	@bash scripts/fetch-eval-images.sh $(EVAL_IMAGES)
