@@ -75,7 +75,8 @@ TEST(LearnConfig, ParsesValidatesAndRoundTrips) {
   EXPECT_THROW(ParseTrainConfig("[1]", "array"), Error);
   EXPECT_THROW(ParseTrainConfig("{", "syntax"), Error);
   // The shipped configurations parse.
-  for (const char* f : {"configs/default.json", "configs/ppo.json", "configs/paper.json"})
+  for (const char* f : {"configs/default.json", "configs/paper-network.json", "configs/ppo.json",
+                        "configs/paper.json"})
     EXPECT_NO_THROW(LoadTrainConfig(std::filesystem::path(FUSEDEP_SOURCE_DIR) / f)) << f;
 }
 

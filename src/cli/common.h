@@ -60,13 +60,9 @@ class TerminalReport {
 // The gamut table for these materials: from the cache, or built with a progress bar.
 GamutMap LoadGamut(const Materials& materials, const CommonOptions& options);
 
-// The planner `fusedep print` uses when none is named: the shipped learned policy
-// (models/default-policy.pt), or `delay` in a build without LibTorch (-DFUSEDEP_LEARN=OFF).
-#ifdef FUSEDEP_HAS_LEARN
-inline constexpr const char* kDefaultController = "learned";
-#else
-inline constexpr const char* kDefaultController = "delay";
-#endif
+// The planner `fusedep print` uses when none is named: the one that wins the evaluation (mean
+// PSNR and SSIM over data/eval at 256 px; README, "Which planner"), in every build.
+inline constexpr const char* kDefaultController = "optimal";
 
 // Registration of each subcommand (one file each).
 void RegisterGamutCommand(CLI::App& app);

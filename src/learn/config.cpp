@@ -249,9 +249,6 @@ void Validate(const TrainConfig& c) {
           "delay_range", "[lo, hi] with 0 <= lo <= hi <= 64");
   Require((c.xi_range.empty() && c.delay_range.empty()) || c.observation.nozzle_inputs,
           "nozzle_inputs", "true with xi_range or delay_range (the policy must see the nozzle)");
-  Require(c.Range().Single() || c.total_steps == 0, "total_steps",
-          "0 with xi_range or delay_range (PPO trains for one nozzle: its checkpoints keep no "
-          "per-crop nozzle)");
   Require(c.observation.action != ActionMode::kDelayResidual || c.observation.nozzle_inputs,
           "nozzle_inputs", "true with action delay_residual (delay's command is an input)");
   Require(c.procedural_images >= 0 && c.procedural_images <= 100000, "procedural_images",

@@ -125,6 +125,52 @@ PolicyInfo InfoFromJson(const JsonField& j) {
   return info;
 }
 
+// Action means for every slot of `env` that is not done. With the delay_residual action a slot
+// whose gate is closed issues delay's command whatever the network says, so only the open slots
+// are gathered into a batch and evaluated (the kernel gives each sample the same bits in any
+// batch); the closed ones get a zero mean.
+class GatedActor {
+ public:
+  GatedActor(const ActorKernel& kernel, const BatchEnv& env)
+      : kernel_(kernel),
+        gated_(env.spec().action == ActionMode::kDelayResidual),
+        w_(env.window_size()),
+        x_(env.extra_size()),
+        n_(env.materials()) {}
+
+  void Act(const BatchEnv& env, float* mean) {
+    const int slots = env.slots();
+    if (!gated_) {
+      kernel_.Forward(env.window(), env.extra(), slots, mean, 1);
+      return;
+    }
+    open_.clear();
+    for (int e = 0; e < slots; ++e)
+      if (!env.done(e) && env.gate(e) > 0.0) open_.push_back(e);
+    std::fill(mean, mean + static_cast<std::size_t>(slots) * n_, 0.0f);
+    if (open_.empty()) return;
+    const auto count = static_cast<std::size_t>(open_.size());
+    window_.resize(count * w_);
+    extra_.resize(count * std::max(x_, 1));
+    packed_.resize(count * n_);
+    for (std::size_t k = 0; k < count; ++k) {
+      const std::size_t e = static_cast<std::size_t>(open_[k]);
+      std::copy_n(env.window() + e * w_, w_, window_.begin() + k * w_);
+      std::copy_n(env.extra() + e * x_, x_, extra_.begin() + k * x_);
+    }
+    kernel_.Forward(window_.data(), extra_.data(), static_cast<int>(count), packed_.data(), 1);
+    for (std::size_t k = 0; k < count; ++k)
+      std::copy_n(packed_.begin() + k * n_, n_, mean + static_cast<std::size_t>(open_[k]) * n_);
+  }
+
+ private:
+  const ActorKernel& kernel_;
+  bool gated_;
+  int w_, x_, n_;
+  std::vector<int> open_;
+  std::vector<float> window_, extra_, packed_;
+};
+
 }  // namespace
 
 struct Policy::Impl {
@@ -335,6 +381,7 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
       const int k0 = group_begin(g), count = group_begin(g + 1) - k0;
       BatchEnv env(impl_->info.observation, km, nozzle, count);
       env.SetMeanCommand(sigma);
+      GatedActor actor(impl_->kernel, env);
       std::vector<float> mean(static_cast<std::size_t>(count) * n);
       std::vector<double> commands(static_cast<std::size_t>(count) * n);
       std::vector<std::int64_t> at(static_cast<std::size_t>(count));
@@ -354,7 +401,7 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
         env.Start(k, seq, std::max<std::int64_t>(0, begin_of(k0 + k) - options.warmup),
                   begin_of(k0 + k));
       while (!all_done()) {
-        Act(env.window(), env.extra(), count, mean.data(), 1);
+        actor.Act(env, mean.data());
         env.Step(mean.data(), nullptr, nullptr, nullptr);
       }
       keep_states(guess);
@@ -363,7 +410,7 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
                   k0 + k == 0 ? nullptr : guess.data() + static_cast<std::size_t>(k0 + k) * state_size);
       while (!all_done()) {
         for (int k = 0; k < count; ++k) at[k] = env.step(k);
-        Act(env.window(), env.extra(), count, mean.data(), 1);
+        actor.Act(env, mean.data());
         env.Step(mean.data(), commands.data(), nullptr, nullptr);
         for (int k = 0; k < count; ++k)
           if (at[k] < begin_of(k0 + k + 1))
@@ -382,6 +429,7 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
   BatchEnv one(impl_->info.observation, km, nozzle, 1);
   BatchEnv shadow(impl_->info.observation, km, nozzle, 1);
   one.SetMeanCommand(sigma);
+  GatedActor one_actor(impl_->kernel, one);
   std::vector<double> truth(end_state.begin(), end_state.begin() + state_size);
   std::vector<float> action(n);
   std::vector<double> u(n);
@@ -406,7 +454,7 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
       // The shadow replays the first run's command (exactly: an action of zero correction
       // would not reproduce it, so it is stepped with the stored command itself).
       shadow.Advance(0, out.row(t).data());
-      Act(one.window(), one.extra(), 1, action.data(), 1);
+      one_actor.Act(one, action.data());
       one.Step(action.data(), u.data(), nullptr, nullptr);
       std::copy(u.begin(), u.end(), out.row(t).begin());
       ++local.rerun_steps;

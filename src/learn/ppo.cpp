@@ -211,9 +211,15 @@ Score ValidatePolicy(PpoRun& run) {
   return run.last_val;
 }
 
-// One slot's environment state in the checkpoint: image, corner, step, nozzle state.
-std::size_t SlotStateBytes(const BatchEnv& env) {
-  return 8 + 4 + 4 + 8 + sizeof(double) * static_cast<std::size_t>(env.state_size());
+// Whether the run draws a nozzle per crop (xi_range, delay_range): then each slot's checkpointed
+// state ends with its nozzle's xi and delay.
+bool PerCropNozzle(const PpoRun& run) { return !run.setup.config.Range().Single(); }
+
+// One slot's environment state in the checkpoint: image, corner, step, nozzle state, and with
+// per-crop nozzles xi (double) and delay (int64).
+std::size_t SlotStateBytes(const PpoRun& run) {
+  return 8 + 4 + 4 + 8 + sizeof(double) * static_cast<std::size_t>(run.env.state_size()) +
+         (PerCropNozzle(run) ? 16 : 0);
 }
 
 void SaveCheckpoint(const PpoRun& run) {
@@ -227,6 +233,11 @@ void SaveCheckpoint(const PpoRun& run) {
     es.append(reinterpret_cast<const char*>(&t), 8);
     const auto s = run.env.state(e);
     es.append(reinterpret_cast<const char*>(s.data()), sizeof(double) * s.size());
+    if (PerCropNozzle(run)) {
+      const std::int64_t delay = run.env.nozzle(e).delay;
+      es.append(reinterpret_cast<const char*>(&run.env.nozzle(e).xi), 8);
+      es.append(reinterpret_cast<const char*>(&delay), 8);
+    }
   }
   PpoMeta meta;
   meta.config = run.setup.config_json;
@@ -259,7 +270,7 @@ void RestoreCheckpoint(PpoRun& run, const std::string& checkpoint) {
   LoadTrainingState(parts[1], *run.model, "model.", run.optimizer, origin);
   const std::string& es = parts[2];
   const int envs = run.setup.config.envs, crop = run.setup.config.crop;
-  const std::size_t per = SlotStateBytes(run.env);
+  const std::size_t per = SlotStateBytes(run);
   if (es.size() != per * envs) throw bad("environment state has the wrong size");
   std::vector<double> state(run.env.state_size());
   for (int e = 0; e < envs; ++e) {
@@ -277,6 +288,19 @@ void RestoreCheckpoint(PpoRun& run, const std::string& checkpoint) {
                            run.crops[e]);
     const auto steps = static_cast<std::int64_t>(run.crops[e].lab.size() / 3);
     if (t < 0 || t >= steps) throw bad("environment state is out of range");
+    if (PerCropNozzle(run)) {
+      const std::size_t at = 24 + sizeof(double) * state.size();
+      std::int64_t delay;
+      std::memcpy(&run.crops[e].nozzle.xi, p + at, 8);
+      std::memcpy(&delay, p + at + 8, 8);
+      const NozzleRange range = run.setup.config.Range();
+      run.crops[e].nozzle.delay = static_cast<int>(std::clamp<std::int64_t>(delay, -1, 1 << 20));
+      if (!range.Contains(run.crops[e].nozzle))
+        throw bad("environment state holds a nozzle outside the configured range");
+      run.env.SetNozzle(e, run.crops[e].nozzle);
+    } else {
+      run.crops[e].nozzle = run.setup.nozzle;
+    }
     run.env.Start(e, {run.crops[e].lab.data(), run.crops[e].inverse.data(), steps}, t, steps,
                   state.data());
   }
