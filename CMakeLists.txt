@@ -52,7 +52,7 @@ endif()
 configure_file(src/util/version.h.in ${CMAKE_BINARY_DIR}/generated/fusedep/version.h @ONLY)
 
 # Each folder under src/ is one library layer; a layer depends only on the layers before it.
-set(FUSEDEP_LAYERS util image color print control eval learn paint run)
+set(FUSEDEP_LAYERS util image color print control eval learn paint calib run)
 set(FUSEDEP_LIBS "")
 foreach(layer IN LISTS FUSEDEP_LAYERS)
   file(GLOB layer_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${layer}/*.cpp)
@@ -70,6 +70,9 @@ foreach(layer IN LISTS FUSEDEP_LAYERS)
 endforeach()
 target_link_libraries(fusedep_image PUBLIC PkgConfig::STB)
 target_link_libraries(fusedep_paint PUBLIC tinyobjloader::tinyobjloader)
+# Robust least squares for the colour calibration (Debian's libceres-dev).
+find_package(Ceres REQUIRED)
+target_link_libraries(fusedep_calib PUBLIC Ceres::ceres)
 # The learning layer is the only one that uses LibTorch (Debian's libtorch-dev, with OpenBLAS).
 if(TARGET fusedep_learn)
   find_package(Torch REQUIRED)

@@ -15,6 +15,7 @@ packages=(
   clang libclang-rt-dev libomp-dev       # make fuzz / make test: libFuzzer, ASan, UBSan, OpenMP
   prusa-slicer                           # slices the test meshes headless (fusedep paint's tests)
   libtinyobjloader-dev libnanoflann-dev  # paint's mesh colour source: OBJ/MTL, nearest point
+  libceres-dev                           # calibrate colors: robust least squares (Ceres)
 )
 
 missing=()

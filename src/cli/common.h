@@ -74,6 +74,9 @@ void RegisterSimulateCommand(CLI::App& app);
 void RegisterPrintCommand(CLI::App& app);
 void RegisterEvalCommand(CLI::App& app);
 void RegisterPaintCommand(CLI::App& app);
+void RegisterCalibrateCommand(CLI::App& app);
+// The parts of `fusedep calibrate` (one file each), called by RegisterCalibrateCommand.
+void RegisterCalibrateColors(CLI::App& calibrate);
 #ifdef FUSEDEP_HAS_LEARN
 void RegisterTrainCommand(CLI::App& app);
 #endif
