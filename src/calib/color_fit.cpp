@@ -151,8 +151,8 @@ ColorFit FitMaterials(const Materials& start, const std::vector<Swatch>& swatche
   so.max_num_iterations = options.max_iterations;
   so.num_threads = options.threads;
   so.logging_type = ceres::SILENT;
-  so.function_tolerance = 1e-10;
-  so.parameter_tolerance = 1e-10;
+  so.function_tolerance = 1e-7;
+  so.parameter_tolerance = 1e-8;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
   if (!summary.IsSolutionUsable())
