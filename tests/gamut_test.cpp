@@ -13,6 +13,7 @@
 #include <random>
 
 #include "color/delta_e.h"
+#include "support/gamut_checks.h"
 #include "support/temp_dir.h"
 #include "util/error.h"
 
@@ -107,36 +108,6 @@ TEST_F(GamutTest, InGamutColoursInvertToDeltaEBelowHalf) {
   EXPECT_LT(worst, 0.5);
 }
 
-// The largest change of any material's fraction between neighbouring table nodes whose
-// colours both lie inside the gamut (reproduced by the node's mixture to DeltaE76 < 0.5).
-double WorstInGamutNeighbourJump(const GamutMap& map, std::size_t* pairs) {
-  const int g = map.grid(), n = map.km().materials();
-  const auto& table = map.table();
-  std::vector<char> inside(table.size() / n);
-  for (std::size_t idx = 0; idx < inside.size(); ++idx) {
-    const Vec3<double> srgb{double(idx / (g * g)) / (g - 1), double(idx / g % g) / (g - 1),
-                            double(idx % g) / (g - 1)};
-    std::vector<double> w(table.begin() + idx * n, table.begin() + (idx + 1) * n);
-    inside[idx] = color::DeltaE76(color::SrgbToLab(srgb), map.km().Lab(w.data())) < 0.5;
-  }
-  double worst = 0;
-  *pairs = 0;
-  for (int i = 0; i < g; ++i)
-    for (int j = 0; j < g; ++j)
-      for (int k = 0; k < g; ++k) {
-        const std::size_t a = (std::size_t(i) * g + j) * g + k;
-        const std::size_t nb[3] = {a + std::size_t(g) * g, a + g, a + 1};
-        const bool ok[3] = {i + 1 < g, j + 1 < g, k + 1 < g};
-        for (int d = 0; d < 3; ++d) {
-          if (!ok[d] || !inside[a] || !inside[nb[d]]) continue;
-          ++*pairs;
-          for (int m = 0; m < n; ++m)
-            worst = std::max(worst, double(std::abs(table[a * n + m] - table[nb[d] * n + m])));
-        }
-      }
-  return worst;
-}
-
 TEST_F(GamutTest, NeighbouringInGamutNodesGetNeighbouringMixtures) {
   // Continuity, stated two ways. (1) A bound: at the test grid (step 1/16 of each sRGB axis,
   // about 6 DeltaE76) no material's fraction changes by more than 0.5 between neighbouring
@@ -147,11 +118,11 @@ TEST_F(GamutTest, NeighbouringInGamutNodesGetNeighbouringMixtures) {
   // 0.17 at 65. Out of gamut, minimum-DeltaE clipping onto a non-convex gamut has genuine ridges
   // (two boundary points equally near), so the statement is for in-gamut pairs.
   std::size_t pairs = 0, coarse_pairs = 0;
-  const double fine = WorstInGamutNeighbourJump(*map_, &pairs);
+  const double fine = testing::WorstInGamutNeighbourJump(*map_, &pairs);
   GamutOptions coarse_options = TestOptions();
   coarse_options.grid = 9;
-  const double coarse =
-      WorstInGamutNeighbourJump(GamutMap::Build(*materials_, coarse_options), &coarse_pairs);
+  const double coarse = testing::WorstInGamutNeighbourJump(
+      GamutMap::Build(*materials_, coarse_options), &coarse_pairs);
   std::printf(
       "continuity: worst in-gamut neighbour jump %.4f at grid 17 (%zu pairs), %.4f at "
       "grid 9 (%zu pairs)\n",
