@@ -16,13 +16,15 @@
 namespace fusedep::testing {
 
 struct SyntheticTruth {
-  Materials truth;  // random K and S per material and channel
-  Materials start;  // each filament's own (noisy) colour, scattering 1: the unfitted model
+  Materials truth;         // random K and S per material and channel
+  Materials start;         // each filament's own (noisy) colour, scattering 1: the unfitted model
+  std::string start_json;  // the start as a materials file
 };
 
 // `names.size()` materials whose pure reflectances are `base` (one triple per material) moved
-// by a random factor in [exp(-0.3), exp(0.3)], with scattering log-uniform in [0.2, 5]; the
-// start keeps each pure colour as measured with the noise (so it is wrong in both constants).
+// by a random factor in [exp(-0.3), exp(0.3)], with scattering log-uniform in [0.2, 5]. The
+// start is single-constant Kubelka-Munk from each pure material's true colour (scattering 1),
+// as a user's file made from one reading per filament: right alone, wrong in mixtures.
 inline SyntheticTruth MakeSyntheticTruth(const std::vector<std::string>& names,
                                          const std::vector<color::Vec3<double>>& base,
                                          std::uint64_t seed) {
@@ -43,7 +45,8 @@ inline SyntheticTruth MakeSyntheticTruth(const std::vector<std::string>& names,
     start += fmt::format(R"({}{{"name": "{}", "reflectance": [{}, {}, {}]}})", sep, names[i], r[0],
                          r[1], r[2]);
   }
-  return {ParseMaterials(truth + "]}", "truth.json"), ParseMaterials(start + "]}", "start.json")};
+  start += "]}";
+  return {ParseMaterials(truth + "]}", "truth.json"), ParseMaterials(start, "start.json"), start};
 }
 
 // The default file's five materials as the base of a truth.
