@@ -157,8 +157,14 @@ ColorFit FitMaterials(const Materials& start, const std::vector<Swatch>& swatche
   ceres::Solve(so, &problem, &summary);
   if (!summary.IsSolutionUsable())
     throw Error(fmt::format("the colour fit failed: {}", summary.message));
-  out.iterations = static_cast<int>(summary.iterations.size());
-  out.converged = summary.termination_type == ceres::CONVERGENCE;
+  out.iterations = summary.num_successful_steps + summary.num_unsuccessful_steps;
+  // At the iteration cap the fit may still be creeping along a flat valley (a dark channel that
+  // barely moves any colour): it counts as converged when the last 10 iterations lowered the
+  // cost by less than 1e-4 of it.
+  const auto& it = summary.iterations;
+  const bool flat = it.size() > 10 && it[it.size() - 11].cost - it.back().cost <=
+                                          1e-4 * std::max(it.back().cost, 1e-12);
+  out.converged = summary.termination_type == ceres::CONVERGENCE || flat;
   out.termination = summary.message;
   out.fitted = start;
   for (int i = 0; i < n; ++i) {

@@ -30,7 +30,7 @@ namespace fusedep {
 struct ColorFitOptions {
   std::string loss = "soft_l1";  // "soft_l1", "huber", "cauchy" or "none" (plain squares)
   double loss_scale = 2.0;       // DeltaE2000 at which the robust loss leaves the quadratic
-  int max_iterations = 200;      // Levenberg-Marquardt iterations
+  int max_iterations = 400;      // Levenberg-Marquardt iterations
   int threads = 1;
 };
 
@@ -42,7 +42,7 @@ struct ColorFit {
   std::vector<bool> was_fitted;  // per material of the file
   int reference = -1;            // the material whose S fixes the scale (-1: none mixed)
   int iterations = 0;
-  bool converged = false;
+  bool converged = false;   // Ceres converged, or the cost changed < 1e-4 over 10 iterations
   std::string termination;  // Ceres' message
 };
 
