@@ -22,12 +22,21 @@ double NiceCeil(double v) {
   return 10 * p;
 }
 
+// The x axis is logarithmic from kXMin to the axis end: the fitted errors (tenths) and the
+// start's (tens) both stay readable.
+constexpr double kXMin = 0.1;
+
+double AxisX(double v, double x_max, double w, double left) {
+  const double t = std::log(std::clamp(v, kXMin, x_max) / kXMin) / std::log(x_max / kXMin);
+  return left + w * t;
+}
+
 std::string Curve(std::vector<double> v, double x_max, double w, double h, double left, double top,
                   const char* color) {
   std::sort(v.begin(), v.end());
   std::string pts = fmt::format("{:.1f},{:.1f}", left, top + h);
   for (std::size_t i = 0; i < v.size(); ++i) {
-    const double x = left + w * std::min(v[i], x_max) / x_max;
+    const double x = AxisX(v[i], x_max, w, left);
     const double y0 = top + h * (1.0 - static_cast<double>(i) / v.size());
     const double y1 = top + h * (1.0 - static_cast<double>(i + 1) / v.size());
     pts += fmt::format(" {:.1f},{:.1f} {:.1f},{:.1f}", x, y0, x, y1);
@@ -50,7 +59,7 @@ void Fill(Image& img, int x0, int y0, int w, int h, const color::Vec3<double>& l
 
 std::string CrossValidationSvg(const CrossValidation& cv) {
   const double left = 60, top = 40, w = 480, h = 260;
-  const double x_max = NiceCeil(std::max(cv.start.p95, cv.fitted.p95) * 1.2);
+  const double x_max = std::max(1.0, NiceCeil(std::max(cv.start.max, cv.fitted.max)));
   std::string s = fmt::format(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" "
       "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" "
@@ -60,12 +69,18 @@ std::string CrossValidationSvg(const CrossValidation& cv) {
       "<text x=\"{}\" y=\"20\" font-size=\"14\">Held-out CIEDE2000, {}-fold cross-validation "
       "({} swatches)</text>\n",
       left, cv.folds, cv.fitted_de.size());
-  for (int k = 0; k <= 5; ++k) {
-    const double x = left + w * k / 5.0, y = top + h * (1 - k / 5.0);
+  for (double tick = kXMin; tick <= x_max * (1 + 1e-9);) {
+    const double x = AxisX(tick, x_max, w, left);
     s += fmt::format(
         "<line x1=\"{0:.1f}\" y1=\"{1}\" x2=\"{0:.1f}\" y2=\"{2}\" stroke=\"#ddd\"/>\n"
         "<text x=\"{0:.1f}\" y=\"{3}\" text-anchor=\"middle\">{4:g}</text>\n",
-        x, top, top + h, top + h + 16, x_max * k / 5.0);
+        x, top, top + h, top + h + 16, tick);
+    const double decade = std::pow(10.0, std::floor(std::log10(tick) + 1e-9));
+    const double m = std::round(tick / decade);
+    tick = (m == 1 ? 2 : m == 2 ? 5 : 10) * decade;
+  }
+  for (int k = 0; k <= 5; ++k) {
+    const double y = top + h * (1 - k / 5.0);
     s += fmt::format(
         "<line x1=\"{0}\" y1=\"{1:.1f}\" x2=\"{2}\" y2=\"{1:.1f}\" stroke=\"#ddd\"/>\n"
         "<text x=\"{3}\" y=\"{4:.1f}\" text-anchor=\"end\">{5:g}</text>\n",
@@ -73,7 +88,7 @@ std::string CrossValidationSvg(const CrossValidation& cv) {
   }
   s += fmt::format(
       "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">CIEDE2000 of the prediction from the "
-      "measurement</text>\n<text x=\"14\" y=\"{}\" transform=\"rotate(-90 14 {})\" "
+      "measurement (log scale)</text>\n<text x=\"14\" y=\"{}\" transform=\"rotate(-90 14 {})\" "
       "text-anchor=\"middle\">fraction of swatches</text>\n",
       left + w / 2, top + h + 36, top + h / 2, top + h / 2);
   s += Curve(cv.start_de, x_max, w, h, left, top, "#c0392b");
@@ -85,7 +100,7 @@ std::string CrossValidationSvg(const CrossValidation& cv) {
   } keys[] = {{"start (unfitted)", cv.start.median, "#c0392b"},
               {"fitted", cv.fitted.median, "#2471a3"}};
   for (int k = 0; k < 2; ++k) {
-    const double x = left + w * std::min(keys[k].median, x_max) / x_max;
+    const double x = AxisX(keys[k].median, x_max, w, left);
     s += fmt::format(
         "<line x1=\"{0:.1f}\" y1=\"{1}\" x2=\"{0:.1f}\" y2=\"{2}\" stroke=\"{3}\" "
         "stroke-dasharray=\"4 3\"/>\n<text x=\"{4}\" y=\"{5}\" fill=\"{3}\">{6}: median "
