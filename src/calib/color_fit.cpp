@@ -49,8 +49,15 @@ class SwatchResidual {
       }
       r[c] = KubelkaMunk::ReflectanceOfRatio(std::max(k / s, KubelkaMunk::kMinRatio));
     }
-    residual[0] = color::DeltaE2000(color::LinearToLab(r), lab_);
-    return std::isfinite(residual[0]);
+    // Three residuals whose norm is DeltaE2000: the Lab difference scaled to that length. The
+    // objective is the same as with DeltaE2000 as one residual, but the Jacobian keeps rank
+    // near a perfect match, where a single norm-like residual is a cone Gauss-Newton crawls on.
+    const color::Vec3<double> lab = color::LinearToLab(r);
+    const color::Vec3<double> d{lab[0] - lab_[0], lab[1] - lab_[1], lab[2] - lab_[2]};
+    const double norm = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    const double scale = norm > 1e-12 ? color::DeltaE2000(lab, lab_) / norm : 1.0;
+    for (int c = 0; c < 3; ++c) residual[c] = scale * d[c];
+    return std::isfinite(scale);
   }
 
  private:
@@ -133,7 +140,7 @@ ColorFit FitMaterials(const Materials& start, const std::vector<Swatch>& swatche
     auto* cost = new ceres::DynamicNumericDiffCostFunction<SwatchResidual, ceres::CENTRAL>(
         new SwatchResidual(std::move(w), s.lab));
     for (std::size_t b = 0; b < blocks.size(); ++b) cost->AddParameterBlock(3);
-    cost->SetNumResiduals(1);
+    cost->SetNumResiduals(3);
     problem.AddResidualBlock(cost, loss.get(), blocks);
   }
   for (int i = 0; i < n; ++i) {

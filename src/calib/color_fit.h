@@ -3,9 +3,12 @@
 // squares in CIEDE2000 (Ceres), with k-fold cross-validation against the unfitted start.
 //
 // Model. A swatch of fractions w has, per channel, R = KM(sum_i w_i K_i / sum_i w_i S_i); its
-// predicted colour is CIELAB of that linear-sRGB reflectance (D65). The residual of a swatch is
-// color::DeltaE2000(predicted, measured), and the fit minimises sum_j rho(r_j^2) (Ceres' robust
-// loss rho: soft-L1 by default, so a mismeasured swatch pulls like |r| rather than r^2).
+// predicted colour is CIELAB of that linear-sRGB reflectance (D65). The error of a swatch is
+// r = color::DeltaE2000(predicted, measured), and the fit minimises sum_j rho(r_j^2) (Ceres'
+// robust loss rho: soft-L1 by default, so a mismeasured swatch pulls like |r| rather than r^2).
+// Each swatch gives Ceres three residuals, the Lab difference rescaled to length r: the same
+// objective, but a Jacobian of full rank near a perfect match (r alone is a cone there, on which
+// Gauss-Newton crawls: 400 iterations against 20 on the synthetic chart of the tests).
 //
 // Parameters. Per material i and channel c: log a_ic, a_ic = K_ic / S_ic the ratio of the pure
 // material (which sets its own colour), and log S_ic. Scaling every K and S of one channel by the
@@ -30,7 +33,7 @@ namespace fusedep {
 struct ColorFitOptions {
   std::string loss = "soft_l1";  // "soft_l1", "huber", "cauchy" or "none" (plain squares)
   double loss_scale = 2.0;       // DeltaE2000 at which the robust loss leaves the quadratic
-  int max_iterations = 400;      // Levenberg-Marquardt iterations
+  int max_iterations = 200;      // Levenberg-Marquardt iterations
   int threads = 1;
 };
 

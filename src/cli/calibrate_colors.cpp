@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <filesystem>
+#include <set>
 #include <nlohmann/json.hpp>
 
 #include "calib/color_fit.h"
@@ -154,6 +155,16 @@ void RunColors(const ColorsArgs& a) {
   if (a.folds < 2 || a.folds > static_cast<int>(set.swatches.size()))
     throw Error(fmt::format("--folds {} must be in [2, {}] (the number of swatches)", a.folds,
                             set.swatches.size()));
+  std::set<int> used;
+  for (const Swatch& sw : set.swatches)
+    for (int i = 0; i < start.size(); ++i)
+      if (sw.fractions[i] > 0) used.insert(i);
+  const std::size_t parameters = 6 * used.size() - 3;  // K/S and S per channel, less the scale
+  if (set.swatches.size() < parameters)
+    fmt::print(stderr,
+               "warning: {} swatches for {} parameters ({} materials): the fit is "
+               "underdetermined; measure the whole chart (fusedep calibrate swatches)\n",
+               set.swatches.size(), parameters, used.size());
   CrossValidation cv;
   {
     ProgressBar bar("cross-validation", a.folds, "fits");
