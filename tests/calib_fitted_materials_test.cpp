@@ -77,10 +77,9 @@ TEST_F(FittedMaterials, ScatteringDiffersPerMaterialAndChannel) {
 }
 
 // The fixture's table refines with 40 iterations, not the default 12: at grid 17 with 12, one
-// colour of these 2000 (a saturated cyan-yellow green on the gamut's edge, L 56 a -44 b 48)
-// stops at DeltaE76 0.60; with 40 the worst is 0.09. The default table (grid 33, 12 iterations,
-// what print, paint and eval build) measured 0.44 worst on the same colours, in 24 s: too slow
-// for this suite.
+// colour of these 2000 (on the gamut's edge) stops at DeltaE76 0.65; with 40 the worst is 0.20.
+// The default table (grid 33, 12 iterations: what print, paint and eval build) measured 0.44
+// worst on the same colours, in 19 s: too slow for this suite.
 TEST_F(FittedMaterials, InGamutColoursInvertAccurately) {
   std::mt19937 rng(5);
   const GamutMap& map = *map_;
