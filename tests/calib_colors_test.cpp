@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <set>
 #include <sstream>
 
@@ -104,6 +105,27 @@ TEST(ColorFit, MaterialsInNoSwatchKeepTheirStart) {
     EXPECT_EQ(fit.fitted.items[3].reflectance[c], t.start.items[3].reflectance[c]);
     EXPECT_EQ(fit.fitted.items[3].scattering[c], t.start.items[3].scattering[c]);
   }
+}
+
+// The loader's limit of materials (8), each alone, in pairs and in triples: 148 swatches.
+TEST(ColorFit, FitsAsManyMaterialsAsTheLoaderTakes) {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(0.03, 0.9);
+  std::vector<std::string> names;
+  std::vector<color::Vec3<double>> base;
+  for (int i = 0; i < kMaxMaterials; ++i) {
+    names.push_back("m" + std::to_string(i));
+    base.push_back({u(rng), u(rng), u(rng)});
+  }
+  const testing::SyntheticTruth t = testing::MakeSyntheticTruth(names, base, 4);
+  const std::vector<Swatch> train =
+      MeasureSwatches(t.truth, ChartMixtures(kMaxMaterials, true), 0.3, 5);
+  const ColorFit fit = FitMaterials(t.start, train, {});
+  const std::vector<Swatch> held =
+      MeasureSwatches(t.truth, RandomMixtures(kMaxMaterials, 60, 6), 0.3, 7);
+  const double fitted = Median(SwatchErrors(fit.fitted, held));
+  EXPECT_LT(fitted, 1.0);
+  EXPECT_LT(fitted, 0.5 * Median(SwatchErrors(t.start, held)));
 }
 
 // The fitted file loads back as the materials the fit found, with its provenance.
