@@ -23,6 +23,9 @@ find_package(nlohmann_json REQUIRED)
 find_package(fmt REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tinyobjloader REQUIRED)  # OBJ + MTL for paint's mesh colour source
+# calib: ArUco markers and homography (OpenCV with contrib), robust least squares (Ceres).
+find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d aruco)
+find_package(Ceres REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 
 # -Wno-restrict: GCC 12 reports false positives inside libstdc++ string code (GCC bug 105329).
@@ -52,7 +55,7 @@ endif()
 configure_file(src/util/version.h.in ${CMAKE_BINARY_DIR}/generated/fusedep/version.h @ONLY)
 
 # Each folder under src/ is one library layer; a layer depends only on the layers before it.
-set(FUSEDEP_LAYERS util image color print control eval learn paint run)
+set(FUSEDEP_LAYERS util image color print control eval learn paint calib run)
 set(FUSEDEP_LIBS "")
 foreach(layer IN LISTS FUSEDEP_LAYERS)
   file(GLOB layer_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${layer}/*.cpp)
@@ -70,6 +73,9 @@ foreach(layer IN LISTS FUSEDEP_LAYERS)
 endforeach()
 target_link_libraries(fusedep_image PUBLIC PkgConfig::STB)
 target_link_libraries(fusedep_paint PUBLIC tinyobjloader::tinyobjloader)
+if(TARGET fusedep_calib)
+  target_link_libraries(fusedep_calib PUBLIC ${OpenCV_LIBS} Ceres::ceres)
+endif()
 # The learning layer is the only one that uses LibTorch (Debian's libtorch-dev, with OpenBLAS).
 if(TARGET fusedep_learn)
   find_package(Torch REQUIRED)

@@ -15,6 +15,8 @@ packages=(
   clang libclang-rt-dev libomp-dev       # make fuzz / make test: libFuzzer, ASan, UBSan, OpenMP
   prusa-slicer                           # slices the test meshes headless (fusedep paint's tests)
   libtinyobjloader-dev libnanoflann-dev  # paint's mesh colour source: OBJ/MTL, nearest point
+  libopencv-dev libopencv-contrib-dev    # calibrate: ArUco markers, homography, image warps
+  libceres-dev                           # calibrate: robust least squares and covariances
 )
 
 missing=()

@@ -13,12 +13,14 @@ set(allowed_eval ${allowed_print} eval)
 set(allowed_learn ${allowed_control} eval learn)
 # paint plans sliced toolpaths with the registry's planners; like run, it never includes learn.
 set(allowed_paint ${allowed_control} paint)
+# calib fits the nozzle and the materials to printed tests; it uses paint's nozzle in volumes.
+set(allowed_calib ${allowed_control} eval paint calib)
 # run takes planners from the registry: it never includes learn (and so never needs LibTorch).
 set(allowed_run ${allowed_control} eval run)
-set(allowed_cli ${allowed_control} learn eval paint run cli)
+set(allowed_cli ${allowed_control} learn eval paint calib run cli)
 
 set(failures "")
-foreach(layer util image color print control eval learn paint run cli)
+foreach(layer util image color print control eval learn paint calib run cli)
   file(GLOB sources ${SRC}/${layer}/*.h ${SRC}/${layer}/*.cpp ${SRC}/${layer}/*.h.in)
   foreach(source IN LISTS sources)
     file(STRINGS ${source} includes REGEX "^[ \t]*#[ \t]*include[ \t]*\"")

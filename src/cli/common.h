@@ -74,6 +74,9 @@ void RegisterSimulateCommand(CLI::App& app);
 void RegisterPrintCommand(CLI::App& app);
 void RegisterEvalCommand(CLI::App& app);
 void RegisterPaintCommand(CLI::App& app);
+void RegisterCalibrateCommand(CLI::App& app);
+// The nozzle part of `fusedep calibrate` (plate, render, fit: cli/calibrate_nozzle.cpp).
+void RegisterCalibrateNozzle(CLI::App& calibrate);
 #ifdef FUSEDEP_HAS_LEARN
 void RegisterTrainCommand(CLI::App& app);
 #endif
