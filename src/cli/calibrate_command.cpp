@@ -1,4 +1,5 @@
-// `fusedep calibrate`: the calibration subcommands (nozzle test plate and fit, swatch chart and fit).
+// `fusedep calibrate`: the calibration subcommands (nozzle test plate and fit, swatch chart and
+// fit).
 #include "cli/common.h"
 
 namespace fusedep::cli {

@@ -30,9 +30,10 @@ VolumeNozzle VolumeNozzleFromJson(const nlohmann::json& j, const std::string& so
   if (!j.is_object()) throw Error(fmt::format("{}: a nozzle file is a JSON object", source));
   for (const auto& [key, value] : j.items()) {
     if (key != "mixing_volume" && key != "dead_volume" && key != "default_mixture" &&
-        key != "name" && key != "notes")
+        key != "name" && key != "notes" && key != "provenance")
       throw Error(fmt::format(
-          "{}: unknown key '{}' (valid: mixing_volume, dead_volume, default_mixture, name, notes)",
+          "{}: unknown key '{}' (valid: mixing_volume, dead_volume, default_mixture, name, notes, "
+          "provenance)",
           source, key));
     (void)value;
   }

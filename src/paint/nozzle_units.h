@@ -30,6 +30,9 @@
 //                    simplex
 //   name             string            -      ""        shown in outputs
 //   notes            string/[string]   -      ""        free text; ignored
+//   provenance       any JSON          -      absent    where a fitted file came from (fusedep
+//                                                       calibrate fit: the scan's hash, the fit's
+//                                                       figures); ignored
 // Any other key is an error. Volumes are at most kMaxNozzleVolume mm^3.
 #pragma once
 #include <nlohmann/json_fwd.hpp>
