@@ -185,7 +185,6 @@ TEST(CalibNozzle, EachModelFitsItsOwnProfilesBest) {
         p.s.push_back(s);
         p.f.push_back((ramp ? RampProfile(x, x2, d, w) : ExponentialProfile(x, x2, d, w)) +
                       rng.gaussian(0.02));
-        p.weight.push_back(1);
       }
       profiles.push_back(p);
     }

@@ -49,8 +49,8 @@ std::vector<Point> Points(const std::vector<LineProfile>& profiles, const PlateL
   for (const LineProfile& p : profiles) {
     const PlateLine& line = layout.lines[static_cast<std::size_t>(p.line)];
     for (std::size_t i = 0; i < p.s.size(); ++i)
-      out.push_back({(p.s[i] - line.step_ab) * a, (line.step_ba - line.step_ab) * a, p.f[i],
-                     p.weight[i], p.line});
+      out.push_back(
+          {(p.s[i] - line.step_ab) * a, (line.step_ba - line.step_ab) * a, p.f[i], 1.0, p.line});
   }
   return out;
 }
@@ -100,19 +100,24 @@ double RampProfile(double x, double x2, double delay, double ramp) {
   return Step(true, x - delay, ramp) - Step(true, x - x2 - delay, ramp);
 }
 
-ModelFit FitProfiles(const std::vector<LineProfile>& profiles, const PlateLayout& layout,
-                     const std::string& model) {
-  const bool ramp = model == "ramp";
-  const std::vector<Point> pts = Points(profiles, layout);
-  if (pts.size() < 10) throw Error("too few samples along the test lines to fit the nozzle");
-  auto [delay, width] = GridStart(pts, ramp, layout.lag_volume);
-  ceres::Problem problem;
+namespace {
+
+double TableWeight(const std::vector<double>& table, double f) {
+  if (table.empty()) return 1;
+  const double at = std::clamp(f, 0.0, 1.0) * (table.size() - 1);
+  const auto i = std::min(static_cast<std::size_t>(at), table.size() - 2);
+  return table[i] + (at - i) * (table[i + 1] - table[i]);
+}
+
+// Levenberg-Marquardt with the Huber loss from (delay, width); the summary of the solve.
+ceres::Solver::Summary Solve(const std::vector<Point>& pts, bool ramp, double lag, double& delay,
+                             double& width, ceres::Problem& problem) {
   for (const Point& p : pts)
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ProfileResidual, 1, 1, 1>(
                                  new ProfileResidual{p.x, p.x2, p.f, p.weight, ramp}),
                              new ceres::HuberLoss(kHuber), &delay, &width);
   problem.SetParameterLowerBound(&delay, 0, 0.0);
-  problem.SetParameterLowerBound(&width, 0, 1e-6 * layout.lag_volume);
+  problem.SetParameterLowerBound(&width, 0, 1e-6 * lag);
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
   options.max_num_iterations = 200;
@@ -120,6 +125,27 @@ ModelFit FitProfiles(const std::vector<LineProfile>& profiles, const PlateLayout
   options.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
+  return summary;
+}
+
+}  // namespace
+
+ModelFit FitProfiles(const std::vector<LineProfile>& profiles, const PlateLayout& layout,
+                     const std::string& model) {
+  const bool ramp = model == "ramp";
+  std::vector<Point> pts = Points(profiles, layout);
+  if (pts.size() < 10) throw Error("too few samples along the test lines to fit the nozzle");
+  auto [delay, width] = GridStart(pts, ramp, layout.lag_volume);
+  {
+    ceres::Problem first;  // unweighted: where the modelled fractions are
+    Solve(pts, ramp, layout.lag_volume, delay, width, first);
+  }
+  std::vector<const std::vector<double>*> tables(layout.lines.size(), nullptr);
+  for (const LineProfile& p : profiles) tables[static_cast<std::size_t>(p.line)] = &p.weight;
+  for (Point& p : pts)
+    p.weight = TableWeight(*tables[static_cast<std::size_t>(p.line)], Model(ramp, p, delay, width));
+  ceres::Problem problem;
+  const ceres::Solver::Summary summary = Solve(pts, ramp, layout.lag_volume, delay, width, problem);
   ModelFit fit;
   fit.model = ramp ? "ramp" : "exponential";
   fit.converged = summary.termination_type == ceres::CONVERGENCE;

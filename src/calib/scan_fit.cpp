@@ -106,9 +106,8 @@ class FractionSolver {
     }
   }
   bool usable() const { return use_[0] || use_[1] || use_[2]; }
-  // The fraction whose predicted colour is nearest m, and the weight of that sample: how fast
-  // the predicted colour moves with f there, relative to the straight line from A to B.
-  double Solve(const std::array<double, 3>& m, double* weight) const {
+  // The fraction whose predicted colour is nearest m.
+  double Solve(const std::array<double, 3>& m) const {
     int best = 0;
     double best_e = 1e300;
     for (int i = 0; i < kTable; ++i) {
@@ -117,7 +116,13 @@ class FractionSolver {
         if (use_[c]) e += (m[c] - table_[i][c]) * (m[c] - table_[i][c]);
       if (e < best_e) best_e = e, best = i;
     }
-    const int lo = std::max(0, best - 1), hi = std::min(kTable - 1, best + 1);
+    return kLow + best * (kHigh - kLow) / (kTable - 1);
+  }
+  // How fast the predicted colour moves with f at f in [0, 1], relative to the straight line
+  // from A to B (1 for a colour linear in f).
+  double WeightAt(double f) const {
+    const int i = static_cast<int>(std::lround((f - kLow) / (kHigh - kLow) * (kTable - 1)));
+    const int lo = std::max(0, i - 1), hi = std::min(kTable - 1, i + 1);
     double slope = 0, span = 0;
     for (int c = 0; c < 3; ++c)
       if (use_[c]) {
@@ -125,8 +130,7 @@ class FractionSolver {
         span += std::pow(mb_[c] - ma_[c], 2);
       }
     const double df = (hi - lo) * (kHigh - kLow) / (kTable - 1);
-    *weight = std::clamp(std::sqrt(slope / span) / df, 0.05, 5.0);
-    return kLow + best * (kHigh - kLow) / (kTable - 1);
+    return std::clamp(std::sqrt(slope / span) / df, 0.05, 5.0);
   }
 
  private:
@@ -257,11 +261,9 @@ std::vector<LineProfile> SampleProfiles(const Image& scan, const ScanRegistratio
           "line {} ({} to {}): its pure segments look alike in the scan (linear RGB distance "
           "{:.3f}): is the scan of the plate this layout describes?",
           li + 1, layout.materials[line.a], layout.materials[line.b], contrast));
-    for (const auto& c : colours) {
-      double weight = 1;
-      p.f.push_back(solver.Solve(c, &weight));
-      p.weight.push_back(weight);
-    }
+    for (const auto& c : colours) p.f.push_back(solver.Solve(c));
+    for (int k = 0; k < kWeightTable; ++k)
+      p.weight.push_back(solver.WeightAt(k / (kWeightTable - 1.0)));
     out.push_back(std::move(p));
   }
   return out;

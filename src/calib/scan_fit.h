@@ -18,8 +18,10 @@
 //    R_B differ by less than 0.02 are left out). Each sample's f is the least-squares solution
 //    over f in [-0.25, 1.25] (R extended linearly outside [0, 1], so noise is not clipped).
 //    A colour cast, the scanner's gain and the base showing between beads cancel out. Each
-//    sample is weighed by how fast the predicted colour moves with f there (LineProfile::weight),
-//    so that f near pure black, where a little white changes the colour little, counts less.
+//    residual is weighed by how fast the predicted colour moves with f at the modelled f
+//    (LineProfile::weight), so that f near pure black, where a little white changes the colour
+//    little, counts less; the weights come from a first, unweighted fit, so they do not follow
+//    the noise.
 // 4. Fits (FitNozzleProfiles). The commanded fraction of B steps 0 -> 1 at volume 0 (the step
 //    A->B, at x = (s - step_ab) * bead area) and 1 -> 0 at X2 = (step_ba - step_ab) * bead area.
 //    The nozzle is linear, so the deposit is f(x) = h(x) - h(x - X2) with h its step response:
@@ -44,6 +46,7 @@
 namespace fusedep {
 
 inline constexpr int kMinMarkers = 3;
+inline constexpr int kWeightTable = 101;
 
 struct ScanRegistration {
   cv::Matx33d plate_to_image;  // homography: plate mm (x, y, 1) to image pixels
@@ -62,8 +65,9 @@ struct LineProfile {
   int line = 0;
   std::vector<double> s;  // path positions, mm
   std::vector<double> f;  // measured fraction of B
-  // |d colour / d f| at f over |colour B - colour A|: how well the colour pins f down there (the
-  // fit weighs each sample's residual by it, so it is close to a least-squares fit in colour)
+  // |d colour / d f| over |colour B - colour A| at f = k / (kWeightTable - 1): how well the
+  // colour pins f down there. The fit weighs each residual by it at the modelled f (so it is close
+  // to a least-squares fit in colour); empty: every sample weighs 1.
   std::vector<double> weight;
   std::array<double, 3> pure_a{}, pure_b{};  // measured linear colours of the references
 };
