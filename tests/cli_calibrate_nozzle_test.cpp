@@ -2,8 +2,10 @@
 // file loaded as paint loads it, and bad scans (exit 1, one line, no output files).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -140,6 +142,44 @@ TEST_F(CliCalibrateNozzle, BadPlateOptionsAreErrors) {
       RunFusedep("calibrate plate --lag-volume 2000 -o " + Quote((dir_ / "y").string()));
   EXPECT_EQ(big.status, 1) << big.output;
   EXPECT_NE(big.output.find("larger than the bed"), std::string::npos) << big.output;
+}
+
+}  // namespace
+}  // namespace fusedep
+
+namespace fusedep {
+namespace {
+
+// `print --nozzle FILE` takes the volumes at the printer's pixel (0.4 x 0.4 x 0.2 mm = 0.032
+// mm^3): the volumes of the paper's xi 0.6 and delay 5 print as --xi 0.6 --delay 5 does.
+TEST(CliPrintNozzleFile, VolumesAtThePixelAreTheStepNozzle) {
+  testing::TempDir dir;
+  const double pixel = 0.4 * 0.4 * 0.2;
+  const fs::path nozzle = dir / "paper.json";
+  std::ofstream(nozzle) << std::setprecision(17)
+                        << nlohmann::json{{"dead_volume", 5 * pixel},
+                                          {"mixing_volume", -pixel / std::log(1 - 0.6)}};
+  const std::string image = Quote(PaintData("data/samples/astronaut.png").string());
+  // The gamut table cache that cli_paint_test shares too (keyed by the materials' hash).
+  const std::string env = "FUSEDEP_CACHE_DIR=" +
+                          Quote((fs::temp_directory_path() / "fusedep-paint-test-cache").string());
+  const auto a = RunFusedep("print " + image + " --width 20 --controller delay --nozzle " +
+                                Quote(nozzle.string()) + " -o " + Quote((dir / "a").string()),
+                            env);
+  ASSERT_EQ(a.status, 0) << a.output;
+  const auto b =
+      RunFusedep("print " + image + " --width 20 --controller delay --xi 0.6 --delay 5 -o " +
+                     Quote((dir / "b").string()),
+                 env);
+  ASSERT_EQ(b.status, 0) << b.output;
+  const auto ja = nlohmann::json::parse(ReadText(dir / "a" / "metrics.json"));
+  const auto jb = nlohmann::json::parse(ReadText(dir / "b" / "metrics.json"));
+  EXPECT_NEAR(ja["psnr"].get<double>(), jb["psnr"].get<double>(), 1e-9);
+  EXPECT_EQ(ReadText(dir / "a" / "feedrates.csv"), ReadText(dir / "b" / "feedrates.csv"));
+  const auto both = RunFusedep("print " + image + " --nozzle " + Quote(nozzle.string()) +
+                                   " --xi 0.5 -o " + Quote((dir / "c").string()),
+                               env);
+  EXPECT_EQ(both.status, 1) << both.output;
 }
 
 }  // namespace

@@ -6,7 +6,10 @@
 #include <memory>
 
 #include "cli/common.h"
+#include "paint/nozzle_units.h"
+#include "print/printer.h"
 #include "run/print_job.h"
+#include "util/error.h"
 #include "util/files.h"
 
 namespace fusedep::cli {
@@ -22,6 +25,19 @@ void ShowPrint(const run::PrintOptions& a, const run::PrintResult& r) {
                r.strata == 2 ? "" : "s", r.strata_note);
   fmt::print("  wrote target.png, {}print.png, {}\n", r.strata > 0 ? "target-cmy.png, " : "",
              fmt::join(r.files, ", "));
+}
+
+// --nozzle FILE: the nozzle in volumes (a fitted one from `fusedep calibrate fit`) as the
+// per-pixel xi and delay of the printer's pixel (pitch x line width x layer height).
+void ApplyNozzleFile(run::PrintOptions& a, const std::string& file) {
+  const VolumeNozzle volumes = LoadVolumeNozzle(file);
+  const PrinterDescription printer =
+      LoadPrinter(a.printer.empty() ? DefaultPrinterPath() : std::filesystem::path(a.printer));
+  const NozzleParams p =
+      PixelNozzle(volumes, printer.pixel_pitch, printer.line_width, printer.layer_height);
+  a.nozzle.xi = p.xi;
+  a.nozzle.delay = p.delay;
+  if (!volumes.default_mixture.empty()) a.nozzle.default_mixture = volumes.default_mixture;
 }
 
 }  // namespace
@@ -50,9 +66,16 @@ void RegisterPrintCommand(CLI::App& app) {
   cmd->add_option("--gcode-flavor", args->gcode_flavor,
                   "marlin or rrf: overrides the printer file's gcode_flavor");
   AddNozzleOptions(cmd, args->nozzle);
+  auto nozzle_file = std::make_shared<std::string>();
+  CLI::Option* nozzle_opt = cmd->add_option(
+      "--nozzle", *nozzle_file,
+      "Nozzle file in volumes (mm^3; e.g. from `fusedep calibrate fit`), taken at the printer's "
+      "pixel (pitch x line width x layer height) instead of --xi and --delay");
+  nozzle_opt->excludes("--xi")->excludes("--delay");
   AddControllerOptions(cmd, args->planner_options);
   AddCommonOptions(cmd, args->common);
-  cmd->callback([args] {
+  cmd->callback([args, nozzle_file] {
+    if (!nozzle_file->empty()) ApplyNozzleFile(*args, *nozzle_file);
     TerminalReport report;
     OutputTransaction outputs;  // every file of the print, or none
     ApplyThreads(args->common.threads);
