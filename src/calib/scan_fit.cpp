@@ -175,7 +175,10 @@ ScanRegistration RegisterScan(const Image& scan, const PlateLayout& layout) {
     r.corners.push_back(d.corners);
     for (int k = 0; k < 4; ++k) {
       plate.push_back({static_cast<float>(m->corners[k].x), static_cast<float>(m->corners[k].y)});
-      image.push_back(d.corners[k]);
+      // The detector's corners sit half a pixel right of and below the convention the sampling
+      // uses (pixel centres at integers): on rendered scans the plate lands 0.3 to 0.6 px off
+      // without this shift, within 0.2 px with it.
+      image.push_back(d.corners[k] - cv::Point2f(0.5f, 0.5f));
       const int n = (k + 1) % 4;
       side_px += cv::norm(d.corners[n] - d.corners[k]);
       side_mm += std::hypot(m->corners[n].x - m->corners[k].x, m->corners[n].y - m->corners[k].y);
