@@ -17,6 +17,8 @@ namespace {
 constexpr const char* kFormat = "fusedep-nozzle-plate";
 constexpr std::int64_t kVersion = 1;
 constexpr double kMaxMm = 1.0e5;
+constexpr double kMaxBead = 1.0e5;  // mm of bead over all strokes (100 m; the default plate: 15 m)
+constexpr std::size_t kMaxPoints = 1u << 20;  // path points over all strokes
 
 nlohmann::json Point(PlatePoint p) { return nlohmann::json::array({p.x, p.y}); }
 
@@ -179,8 +181,16 @@ PlateLayout PlateLayoutFromJson(const nlohmann::json& json, const std::string& s
     }
     l.markers.push_back(marker);
   }
-  for (std::size_t i = 0; i < f["strokes"].size(); ++i)
+  double bead = 0;
+  std::size_t points = 0;
+  for (std::size_t i = 0; i < f["strokes"].size(); ++i) {
     l.strokes.push_back(ReadStroke(f["strokes"][i], l.materials.size()));
+    bead += l.strokes.back().Length();
+    points += l.strokes.back().path.size();
+    if (bead > kMaxBead || points > kMaxPoints)
+      throw Error(fmt::format("{}: the strokes hold more than {} points or {} m of bead", source,
+                              kMaxPoints, kMaxBead / 1000));
+  }
   for (std::size_t i = 0; i < f["lines"].size(); ++i) l.lines.push_back(ReadLine(f["lines"][i], l));
   if (l.lines.empty()) throw Error(fmt::format("{}: the layout has no test lines", source));
   return l;

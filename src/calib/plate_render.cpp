@@ -68,6 +68,11 @@ ScanGeometry RenderedScanGeometry(const PlateLayout& layout, double dpi) {
   const double h = (hi_y - lo_y + 2 * kMarginMm) * g.px_per_mm;
   CheckImageSize(static_cast<std::int64_t>(std::ceil(w)), static_cast<std::int64_t>(std::ceil(h)),
                  "rendered scan");
+  if (std::ceil(w) * std::ceil(h) > static_cast<double>(kMaxScanPixels))
+    throw Error(
+        fmt::format("a rendered scan of {:.0f} x {:.0f} px is more than {} Mpx: use a lower "
+                    "--dpi",
+                    std::ceil(w), std::ceil(h), kMaxScanPixels >> 20));
   g.width = static_cast<int>(std::ceil(w));
   g.height = static_cast<int>(std::ceil(h));
   return g;
@@ -76,7 +81,10 @@ ScanGeometry RenderedScanGeometry(const PlateLayout& layout, double dpi) {
 PlateDeposit SimulatePlate(const PlateLayout& layout, const VolumeNozzle& nozzle,
                            double wanted_step) {
   const double area = layout.BeadArea();
-  const double dv = StepVolume(nozzle, wanted_step * area);
+  double total = 0;
+  for (const PlateStroke& s : layout.strokes) total += s.Length();
+  constexpr double kMaxSteps = 4.0e6;  // 320 MB of commands and chamber for 5 materials
+  const double dv = StepVolume(nozzle, std::max(wanted_step, total / kMaxSteps) * area);
   PlateDeposit d;
   d.step = dv / area;
   const int n = static_cast<int>(layout.materials.size());

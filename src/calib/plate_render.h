@@ -14,7 +14,9 @@
 
 namespace fusedep {
 
-inline constexpr double kMinScanDpi = 20, kMaxScanDpi = 1200;
+inline constexpr double kMinScanDpi = 20, kMaxScanDpi = 600;
+// The largest rendered scan (it is drawn at twice the resolution in floats: 16 Mpx take 768 MB).
+inline constexpr std::int64_t kMaxScanPixels = std::int64_t{16} << 20;
 
 struct ScanGeometry {
   double x_min = 0, y_max = 0, px_per_mm = 0;
@@ -33,7 +35,7 @@ PlateDeposit SimulatePlate(const PlateLayout& layout, const VolumeNozzle& nozzle
                            double wanted_step);
 
 // The rendered scan (materials must name the layout's materials). Throws Error for a dpi outside
-// [kMinScanDpi, kMaxScanDpi] or an image beyond the image limits.
+// [kMinScanDpi, kMaxScanDpi] or an image of more than kMaxScanPixels.
 Image RenderPlateScan(const PlateLayout& layout, const Materials& materials,
                       const VolumeNozzle& nozzle, double dpi);
 
