@@ -28,7 +28,7 @@
 //   format "fusedep-nozzle-plate", version 1, materials [names], materials_file, lightest,
 //   darkest, bead_width, layer_height, lag_volume, reference_length, plate {x0, y0, x1, y1},
 //   dictionary (an OpenCV ArUco dictionary name), marker_cell, markers [{id, corners [[x, y] x4],
-//   cells [[x0, y0, x1, y1] ...] (the black cells)}], lines [{a, b, stroke, length, steps
+//   cells [[x0, y0, x1, y1] ...] (the black cells)}], lines [{a, b, pair [names], stroke, length, start, end, steps
 //   [{at, from, to}], reference {a [[s0, s1] ...], b [[s0, s1]]}}], strokes [{section, z,
 //   path [[x, y] ...], mixes [{at, material}]}].
 #pragma once
