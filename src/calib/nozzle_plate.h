@@ -28,9 +28,10 @@
 //   format "fusedep-nozzle-plate", version 1, materials [names], materials_file, lightest,
 //   darkest, bead_width, layer_height, lag_volume, reference_length, plate {x0, y0, x1, y1},
 //   dictionary (an OpenCV ArUco dictionary name), marker_cell, markers [{id, corners [[x, y] x4],
-//   cells [[x0, y0, x1, y1] ...] (the black cells)}], lines [{a, b, pair [names], stroke, length, start, end, steps
-//   [{at, from, to}], reference {a [[s0, s1] ...], b [[s0, s1]]}}], strokes [{section, z,
-//   path [[x, y] ...], mixes [{at, material}]}].
+//   cells [[x0, y0, x1, y1] ...] (the black cells)}], lines [{a, b, pair [names], stroke,
+//   length, start, end, steps [{at, from, to}], reference {a [[s0, s1] ...], b [[s0, s1]]}}],
+//   strokes [{section, z, path [[x, y] ...], mixes [{at, material}]}]. Bounds when read: 100 m of
+//   bead and 2^20 path points over all strokes; positions within 1e5 mm.
 #pragma once
 #include <array>
 #include <nlohmann/json_fwd.hpp>

@@ -8,8 +8,9 @@
 //    them must stay below a quarter of a bead width, else the scan is not of this layout.
 // 2. Sampling (SampleProfiles). Along each test line, every half bead width from the last
 //    `reference_length` mm before the first step to the line's end, away from the rows' ends
-//    (1.5 bead widths), the scan's linear-light colour is averaged over 3 x 3 points within a
-//    quarter bead width of the bead's centre line.
+//    (1.5 bead widths), the scan's linear-light colour is averaged over 3 x 3 points within an
+//    eighth of a bead width of the bead's centre line (so the base beside a bead stays out of
+//    the samples even at 150 dpi).
 // 3. Colour normalisation. The line's pure A and pure B colours are the per-channel medians of
 //    its samples in the reference windows. The scanner is taken to be affine per channel in
 //    linear light, so a sample of mixture fraction f (of B) is predicted as
