@@ -23,6 +23,9 @@ find_package(nlohmann_json REQUIRED)
 find_package(fmt REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tinyobjloader REQUIRED)  # OBJ + MTL for paint's mesh colour source
+# calib: ArUco markers and homography (OpenCV with contrib), robust least squares (Ceres).
+find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d aruco)
+find_package(Ceres REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 
 # -Wno-restrict: GCC 12 reports false positives inside libstdc++ string code (GCC bug 105329).
@@ -70,9 +73,9 @@ foreach(layer IN LISTS FUSEDEP_LAYERS)
 endforeach()
 target_link_libraries(fusedep_image PUBLIC PkgConfig::STB)
 target_link_libraries(fusedep_paint PUBLIC tinyobjloader::tinyobjloader)
-# Robust least squares for the colour calibration (Debian's libceres-dev).
-find_package(Ceres REQUIRED)
-target_link_libraries(fusedep_calib PUBLIC Ceres::ceres)
+# The calibration layer: OpenCV (ArUco markers, homography, image warps) for the nozzle plate,
+# Ceres for the robust least-squares fits of the nozzle and the materials.
+target_link_libraries(fusedep_calib PUBLIC ${OpenCV_LIBS} Ceres::ceres)
 # The learning layer is the only one that uses LibTorch (Debian's libtorch-dev, with OpenBLAS).
 if(TARGET fusedep_learn)
   find_package(Torch REQUIRED)

@@ -1,12 +1,15 @@
-// `fusedep calibrate ...`: measuring a real printer, one subcommand per part (docs/calibrate-*.md).
+// `fusedep calibrate`: measuring a real printer, one subcommand per step (the nozzle test plate,
+// its rendered scan and the fit from a scan; the swatch chart and the fit of the materials from
+// measured swatches; docs/calibrate-nozzle.md, docs/calibrate-colors.md).
 #include "cli/common.h"
 
 namespace fusedep::cli {
 
 void RegisterCalibrateCommand(CLI::App& app) {
   CLI::App* calibrate = app.add_subcommand(
-      "calibrate", "Calibrate to a real printer: print a test, measure it, fit the model's files");
+      "calibrate", "Measure a real printer: test prints to write, scans and readings to fit");
   calibrate->require_subcommand(1);
+  RegisterCalibrateNozzle(*calibrate);
   RegisterCalibrateColors(*calibrate);
 }
 

@@ -71,7 +71,10 @@ void RegisterPrintCommand(CLI::App& app);
 void RegisterEvalCommand(CLI::App& app);
 void RegisterPaintCommand(CLI::App& app);
 void RegisterCalibrateCommand(CLI::App& app);
-// The parts of `fusedep calibrate` (one file each), called by RegisterCalibrateCommand.
+// The parts of `fusedep calibrate` (one file each), called by RegisterCalibrateCommand: the
+// nozzle (plate, render, fit: cli/calibrate_nozzle.cpp) and the colours (swatches, colors:
+// cli/calibrate_colors.cpp).
+void RegisterCalibrateNozzle(CLI::App& calibrate);
 void RegisterCalibrateColors(CLI::App& calibrate);
 #ifdef FUSEDEP_HAS_LEARN
 void RegisterTrainCommand(CLI::App& app);
