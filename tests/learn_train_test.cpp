@@ -147,6 +147,32 @@ TEST(LearnTrain, SameSeedSameCurveAndResumeEqualsAnUninterruptedRun) {
   for (const auto& d : {a, b, r}) std::filesystem::remove_all(d);
 }
 
+// PPO over a range of nozzles (the delay_residual policy with nozzle inputs): each crop keeps its
+// drawn nozzle through the checkpoint, so an interrupted run resumes to the same weights.
+TEST(LearnTrain, PpoOverANozzleRangeResumesEqualToAnUninterruptedRun) {
+  TrainConfig c = Tiny();
+  c.observation.nozzle_inputs = true;
+  c.observation.action = ActionMode::kDelayResidual;
+  c.observation.observe_inverse = true;
+  c.xi_range = {0.3, 0.9};
+  c.delay_range = {0, 6};
+  c.mean_command = false;
+  const TrainConfig config = ParseTrainConfig(TrainConfigToJson(c), "range");
+  EXPECT_EQ(config.observation.delay, 6);  // the state is sized for the largest delay
+  const auto a = TempDir("range-a"), r = TempDir("range-resumed");
+  Train(config, a, false);
+  TrainOptions stop;
+  stop.stop_after = 3;
+  EXPECT_FALSE(Train(config, r, false, {}, stop).finished);
+  EXPECT_TRUE(Train(config, r, true).finished);
+  EXPECT_EQ(CurveWithoutWallTime(a), CurveWithoutWallTime(r));
+  EXPECT_EQ(Weights(a / "policy.pt"), Weights(r / "policy.pt"));
+  const Policy policy = LoadPolicy(a / "policy.pt");
+  EXPECT_DOUBLE_EQ(policy.info().range.xi_min, 0.3);
+  EXPECT_EQ(policy.info().range.delay_max, 6);
+  for (const auto& d : {a, r}) std::filesystem::remove_all(d);
+}
+
 // Without --resume, training into a folder that holds a run restarted silently: it overwrote the
 // early files but kept the old checkpoint.bin, which a later resume would have continued.
 TEST(LearnTrain, FolderWithARunIsRefusedWithoutResumeOrOverwrite) {

@@ -171,6 +171,63 @@ class GatedActor {
   std::vector<float> window_, extra_, packed_;
 };
 
+// The segments of a rollout along a path: segment k covers steps [begin(k), begin(k + 1)); the
+// first pass leaves each segment's guessed start state and its end state (state_size each).
+struct Segments {
+  Sequence seq;
+  std::int64_t length = 0;  // steps per segment
+  int count = 0;
+  int state_size = 0;
+  std::vector<double> guess, end_state;
+  std::int64_t begin(int k) const { return std::min(seq.length, static_cast<std::int64_t>(k) * length); }
+};
+
+// The first pass over segments [k0, k0 + count), stepped as one batch in one environment: the
+// policy run over the warm-up before each segment from the reset state (the guess of its start
+// state), then every segment from its guess (segment 0 from the true reset state), its commands
+// written into `out`.
+void FirstPass(const ActorKernel& kernel, const ObservationSpec& spec, const KubelkaMunk& km,
+               const NozzleParams& nozzle, const std::vector<float>& sigma, int warmup, int k0,
+               int count, Segments& s, Mixtures& out) {
+  const int n = km.materials();
+  BatchEnv env(spec, km, nozzle, count);
+  env.SetMeanCommand(sigma);
+  GatedActor actor(kernel, env);
+  std::vector<float> mean(static_cast<std::size_t>(count) * n);
+  std::vector<double> commands(static_cast<std::size_t>(count) * n);
+  std::vector<std::int64_t> at(static_cast<std::size_t>(count));
+  auto all_done = [&] {
+    for (int k = 0; k < count; ++k)
+      if (!env.done(k)) return false;
+    return true;
+  };
+  auto keep_states = [&](std::vector<double>& into) {
+    for (int k = 0; k < count; ++k) {
+      auto st = env.state(k);
+      std::copy(st.begin(), st.end(), into.begin() + static_cast<std::ptrdiff_t>(k0 + k) * s.state_size);
+    }
+  };
+  for (int k = 0; k < count; ++k)
+    env.Start(k, s.seq, std::max<std::int64_t>(0, s.begin(k0 + k) - warmup), s.begin(k0 + k));
+  while (!all_done()) {
+    actor.Act(env, mean.data());
+    env.Step(mean.data(), nullptr, nullptr, nullptr);
+  }
+  keep_states(s.guess);
+  for (int k = 0; k < count; ++k)
+    env.Start(k, s.seq, s.begin(k0 + k), s.begin(k0 + k + 1),
+              k0 + k == 0 ? nullptr : s.guess.data() + static_cast<std::size_t>(k0 + k) * s.state_size);
+  while (!all_done()) {
+    for (int k = 0; k < count; ++k) at[k] = env.step(k);
+    actor.Act(env, mean.data());
+    env.Step(mean.data(), commands.data(), nullptr, nullptr);
+    for (int k = 0; k < count; ++k)
+      if (at[k] < s.begin(k0 + k + 1))
+        std::copy_n(commands.begin() + k * n, n, out.row(at[k]).begin());
+  }
+  keep_states(s.end_state);
+}
+
 }  // namespace
 
 struct Policy::Impl {
@@ -364,12 +421,18 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
 
   const std::vector<float> sigma = Sigma();
   const int state_size = BatchEnv(impl_->info.observation, km, nozzle, 1).state_size();
-  // Guesses of each segment's start state (the policy run over the warm-up before it), then the
-  // first run of every segment from its guess (segment 0 from the true reset state). The
-  // segments are split into one group per thread, each group stepped as one batch in its own
-  // environment: one parallel region for the whole rollout, not one per step.
-  std::vector<double> guess(static_cast<std::size_t>(k_count) * state_size);
-  std::vector<double> end_state(static_cast<std::size_t>(k_count) * state_size);
+  // The first pass (FirstPass): the segments split into one group per thread, each group
+  // stepped as one batch in its own environment: one parallel region for the whole rollout, not
+  // one per step.
+  Segments segments;
+  segments.seq = seq;
+  segments.length = seg;
+  segments.count = k_count;
+  segments.state_size = state_size;
+  segments.guess.resize(static_cast<std::size_t>(k_count) * state_size);
+  segments.end_state.resize(static_cast<std::size_t>(k_count) * state_size);
+  const std::vector<double>& guess = segments.guess;
+  const std::vector<double>& end_state = segments.end_state;
   const int groups = std::min(threads, k_count);
   auto group_begin = [&](int g) {
     return static_cast<int>(static_cast<std::int64_t>(k_count) * g / groups);
@@ -378,45 +441,9 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
 #pragma omp parallel for num_threads(groups) schedule(static, 1)
   for (int g = 0; g < groups; ++g) {
     try {
-      const int k0 = group_begin(g), count = group_begin(g + 1) - k0;
-      BatchEnv env(impl_->info.observation, km, nozzle, count);
-      env.SetMeanCommand(sigma);
-      GatedActor actor(impl_->kernel, env);
-      std::vector<float> mean(static_cast<std::size_t>(count) * n);
-      std::vector<double> commands(static_cast<std::size_t>(count) * n);
-      std::vector<std::int64_t> at(static_cast<std::size_t>(count));
-      auto all_done = [&] {
-        for (int k = 0; k < count; ++k)
-          if (!env.done(k)) return false;
-        return true;
-      };
-      auto keep_states = [&](std::vector<double>& into) {
-        for (int k = 0; k < count; ++k) {
-          auto st = env.state(k);
-          std::copy(st.begin(), st.end(),
-                    into.begin() + static_cast<std::ptrdiff_t>(k0 + k) * state_size);
-        }
-      };
-      for (int k = 0; k < count; ++k)
-        env.Start(k, seq, std::max<std::int64_t>(0, begin_of(k0 + k) - options.warmup),
-                  begin_of(k0 + k));
-      while (!all_done()) {
-        actor.Act(env, mean.data());
-        env.Step(mean.data(), nullptr, nullptr, nullptr);
-      }
-      keep_states(guess);
-      for (int k = 0; k < count; ++k)
-        env.Start(k, seq, begin_of(k0 + k), begin_of(k0 + k + 1),
-                  k0 + k == 0 ? nullptr : guess.data() + static_cast<std::size_t>(k0 + k) * state_size);
-      while (!all_done()) {
-        for (int k = 0; k < count; ++k) at[k] = env.step(k);
-        actor.Act(env, mean.data());
-        env.Step(mean.data(), commands.data(), nullptr, nullptr);
-        for (int k = 0; k < count; ++k)
-          if (at[k] < begin_of(k0 + k + 1))
-            std::copy_n(commands.begin() + k * n, n, out.row(at[k]).begin());
-      }
-      keep_states(end_state);
+      const int k0 = group_begin(g);
+      FirstPass(impl_->kernel, impl_->info.observation, km, nozzle, sigma, options.warmup, k0,
+                group_begin(g + 1) - k0, segments, out);
     } catch (...) {
 #pragma omp critical(fusedep_policy_rollout_failure)
       failure = std::current_exception();
