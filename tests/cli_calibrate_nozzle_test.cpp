@@ -14,6 +14,7 @@
 #include "support/painted_gcode.h"
 #include "support/run_cli.h"
 #include "support/temp_dir.h"
+#include "util/files.h"
 
 namespace fusedep {
 namespace {
@@ -23,12 +24,7 @@ using testing::PaintData;
 using testing::Quote;
 using testing::RunFusedep;
 
-std::string ReadText(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+std::string ReadText(const fs::path& p) { return ReadFile(p); }
 
 class CliCalibrateNozzle : public ::testing::Test {
  protected:
