@@ -21,10 +21,14 @@ int main(int argc, char** argv) {
   try {
     for (int i = 2; i + 1 < argc; i += 2) {
       const std::string a = argv[i];
-      if (a == "--count") count = std::stoi(argv[i + 1]);
-      else if (a == "--size") size = std::stoi(argv[i + 1]);
-      else if (a == "--seed") seed = std::stoull(argv[i + 1]);
-      else throw std::runtime_error("unknown option " + a);
+      if (a == "--count")
+        count = std::stoi(argv[i + 1]);
+      else if (a == "--size")
+        size = std::stoi(argv[i + 1]);
+      else if (a == "--seed")
+        seed = std::stoull(argv[i + 1]);
+      else
+        throw std::runtime_error("unknown option " + a);
     }
     std::filesystem::create_directories(out);
     for (int k = 0; k < count; ++k) {

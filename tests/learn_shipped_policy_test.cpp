@@ -40,8 +40,8 @@ double MeanDeltaE76(const KubelkaMunk& km, const Job& job, const Mixtures& u) {
   double sum = 0;
   for (std::size_t t = 0; t < m.rows(); ++t) {
     const auto lab = km.Lab(m.row(t).data());
-    sum += color::DeltaE76(lab, {job.target_lab[t * 3], job.target_lab[t * 3 + 1],
-                                 job.target_lab[t * 3 + 2]});
+    sum += color::DeltaE76(
+        lab, {job.target_lab[t * 3], job.target_lab[t * 3 + 1], job.target_lab[t * 3 + 2]});
   }
   return sum / static_cast<double>(m.rows());
 }
@@ -55,8 +55,8 @@ TEST_F(ShippedPolicy, HasNoErrorFloorOnASmoothImage) {
     nozzle.delay = delay;
     const auto mapped = testing::MapJob(*gamut_, *km_, image, nozzle);
     const Job& job = mapped->job;
-    const double learned = MeanDeltaE76(
-        *km_, job, policy.Commands(job.target_lab, job.inverse, *km_, nozzle));
+    const double learned =
+        MeanDeltaE76(*km_, job, policy.Commands(job.target_lab, job.inverse, *km_, nozzle));
     const double rule = MeanDeltaE76(*km_, job, MakeController("delay")->Plan(job));
     EXPECT_LE(learned, rule + 0.05) << "xi " << xi << " n " << delay << ": delay " << rule;
   }

@@ -64,8 +64,8 @@ void RunTrain(const TrainArgs& a) {
   fmt::print(
       "  validation: policy PSNR {:.2f} dB / DeltaE76 {:.2f}; naive {:.2f} / {:.2f}; "
       "shift rule {:.2f} / {:.2f}; delay {:.2f} / {:.2f}\n",
-      r.val_psnr, r.val_de76, r.naive_psnr, r.naive_de76, r.shift_psnr, r.shift_de76,
-      r.delay_psnr, r.delay_de76);
+      r.val_psnr, r.val_de76, r.naive_psnr, r.naive_de76, r.shift_psnr, r.shift_de76, r.delay_psnr,
+      r.delay_de76);
 }
 
 }  // namespace

@@ -77,6 +77,8 @@
 //  - Smaller beta with the colour check: 30.44 (0.5), 31.07 (0.75); adding the advance to it:
 //    30.73 (beta 0.5), 30.45 (beta 1).
 
+#include "control/delay.h"
+
 #include <algorithm>
 #include <cmath>
 #include <memory>
@@ -86,7 +88,6 @@
 #include "color/gamut.h"
 #include "color/materials.h"
 #include "control/controller.h"
-#include "control/delay.h"
 #include "print/nozzle_kernel.h"
 
 namespace fusedep {

@@ -4,8 +4,8 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include <cctype>
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <limits>
 
@@ -277,8 +277,8 @@ std::string TableMarkdown(const EvalReport& report) {
       "time factor: print time relative to one pass over the layer; purges: nozzle purges "
       "between passes.\n";
   if (report.images.empty() || report.controllers.empty()) return md;
-  const bool has_delay = std::find(report.controllers.begin(), report.controllers.end(),
-                                   "delay") != report.controllers.end();
+  const bool has_delay = std::find(report.controllers.begin(), report.controllers.end(), "delay") !=
+                         report.controllers.end();
   if (has_delay && report.controllers.size() > 1) {
     md +=
         "\nPer-image comparison with delay: images where each method is at least as good as "
@@ -288,8 +288,8 @@ std::string TableMarkdown(const EvalReport& report) {
     for (const std::string& c : report.controllers) {
       if (c == "delay") continue;
       const WinCount w = CountWins(report, c, "delay");
-      md += fmt::format("| {} | {} | {} of {} | {} | {} | {} |\n", c, w.psnr, w.ssim,
-                        w.ssim_images, w.de76, w.all, w.images);
+      md += fmt::format("| {} | {} | {} of {} | {} | {} | {} |\n", c, w.psnr, w.ssim, w.ssim_images,
+                        w.de76, w.all, w.images);
     }
   }
   md += "\nPSNR (dB) / SSIM per image (in brackets: against the CMY target):\n\n| Image |";

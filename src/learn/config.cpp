@@ -241,11 +241,10 @@ void Validate(const TrainConfig& c) {
   Require(c.xi > 0 && c.xi <= 1, "xi", "in (0, 1]");
   Require(c.delay >= 0 && c.delay <= 64, "delay", "in [0, 64]");
   Require(c.xi_range.empty() || (c.xi_range.size() == 2 && c.xi_range[0] > 0 &&
-                                  c.xi_range[0] <= c.xi_range[1] && c.xi_range[1] <= 1),
+                                 c.xi_range[0] <= c.xi_range[1] && c.xi_range[1] <= 1),
           "xi_range", "[lo, hi] with 0 < lo <= hi <= 1");
   Require(c.delay_range.empty() || (c.delay_range.size() == 2 && c.delay_range[0] >= 0 &&
-                                     c.delay_range[0] <= c.delay_range[1] &&
-                                     c.delay_range[1] <= 64),
+                                    c.delay_range[0] <= c.delay_range[1] && c.delay_range[1] <= 64),
           "delay_range", "[lo, hi] with 0 <= lo <= hi <= 64");
   Require((c.xi_range.empty() && c.delay_range.empty()) || c.observation.nozzle_inputs,
           "nozzle_inputs", "true with xi_range or delay_range (the policy must see the nozzle)");

@@ -15,11 +15,11 @@ namespace fusedep::learn {
 
 // How an action becomes a feed-rate command u_t on the simplex.
 enum class ActionMode {
-  kSoftmax,      // u = softmax(a): the paper's set-up, the policy must learn colour inversion
-  kResidual,     // u = simplex projection of (inverse mixture of pixel t + n) + a: the shift rule
-                 // plus a learned correction, additive in mixture space
-  kResidualLog,  // u = softmax(log(inverse mixture of pixel t + n + eps) + a): the shift rule
-                 // with a learned multiplicative correction (eps = kResidualLogEps)
+  kSoftmax,        // u = softmax(a): the paper's set-up, the policy must learn colour inversion
+  kResidual,       // u = simplex projection of (inverse mixture of pixel t + n) + a: the shift rule
+                   // plus a learned correction, additive in mixture space
+  kResidualLog,    // u = softmax(log(inverse mixture of pixel t + n + eps) + a): the shift rule
+                   // with a learned multiplicative correction (eps = kResidualLogEps)
   kDelayResidual,  // u = D if g = 0, else softmax(log(D + eps) + g a): the delay rule's command D
                    // (control/delay.h) with a gated multiplicative correction; the gate g in
                    // [0, 1] is 0 wherever the deadbeat is feasible over the whole window, so

@@ -37,7 +37,7 @@ struct Crop {
   std::vector<float> lab;       // steps x 3
   std::vector<float> srgb;      // steps x 3
   std::vector<double> inverse;  // steps x materials
-  NozzleParams nozzle;           // the nozzle it is printed with
+  NozzleParams nozzle;          // the nozzle it is printed with
 };
 
 class Dataset {

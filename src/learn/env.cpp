@@ -233,7 +233,8 @@ void BatchEnv::DelayInputs(int slot) {
   for (std::int64_t k = s; k < last; ++k) {
     const double* w = q.inverse + k * n;
     const double* before = k == s ? p : q.inverse + (k - 1) * n;
-    for (int i = 0; i < n; ++i) worst = std::max(worst, -nozzle_kernel::Deadbeat(keep, before[i], xi, w[i]));
+    for (int i = 0; i < n; ++i)
+      worst = std::max(worst, -nozzle_kernel::Deadbeat(keep, before[i], xi, w[i]));
   }
   constexpr double kRounding = 1e-12;  // as the delay rule's feasibility test
   gate_[slot] = worst <= kRounding ? 0.0 : std::min(1.0, worst / kGateScale);

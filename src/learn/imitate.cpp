@@ -50,13 +50,13 @@ void WriteCurve(const std::filesystem::path& run_dir, const std::vector<Row>& ro
     loss.x.push_back(r.round), loss.y.push_back(r.loss);
   }
   const double x1 = rows.empty() ? 1.0 : std::max(1.0, static_cast<double>(rows.back().round));
-  WriteCurveFiles(run_dir, "imitation", csv,
-                  {ValidationPanel("Imitation: validation mean DeltaE76 (lower is better)",
-                                   "DAgger round", "DeltaE76", de, naive.de76, shift.de76, delay.de76,
-                                   x1),
-                   ValidationPanel("Imitation: validation PSNR (higher is better)", "DAgger round",
-                                   "PSNR (dB)", psnr, naive.psnr, shift.psnr, delay.psnr, x1),
-                   CurvePanel{"Imitation loss, last epoch", "DAgger round", "DeltaE76", {loss}}});
+  WriteCurveFiles(
+      run_dir, "imitation", csv,
+      {ValidationPanel("Imitation: validation mean DeltaE76 (lower is better)", "DAgger round",
+                       "DeltaE76", de, naive.de76, shift.de76, delay.de76, x1),
+       ValidationPanel("Imitation: validation PSNR (higher is better)", "DAgger round", "PSNR (dB)",
+                       psnr, naive.psnr, shift.psnr, delay.psnr, x1),
+       CurvePanel{"Imitation loss, last epoch", "DAgger round", "DeltaE76", {loss}}});
 }
 
 std::filesystem::path RoundFile(const std::filesystem::path& run_dir, int round) {
@@ -239,9 +239,9 @@ RoundRollout Rollout(ImitationRun& run, double beta) {
         f.insert(f.end(), w.begin(), w.end());
         const float* x = env.extra() + static_cast<std::size_t>(e) * X;
         f.insert(f.end(), x, x + X);
-        const double* base = delay_residual ? env.delay_command(e)
-                                             : crop.inverse.data() +
-                                                   std::min(t + crop.nozzle.delay, len - 1) * n;
+        const double* base =
+            delay_residual ? env.delay_command(e)
+                           : crop.inverse.data() + std::min(t + crop.nozzle.delay, len - 1) * n;
         for (int i = 0; i < n; ++i)
           f.push_back(log_residual || delay_residual
                           ? static_cast<float>(std::log(base[i] + kResidualLogEps))
@@ -345,8 +345,8 @@ Row RunRound(ImitationRun& run, double& rollout_seconds, std::int64_t& labels) {
   const double loss_sum = Fit(run);
 
   const ActorKernel fitted(run.spec, run.c.network, run.model->ExportActor());
-  const Score s = ScorePolicy(fitted, {}, run.spec, run.setup.km,
-                              run.setup.validation, run.c.threads);
+  const Score s =
+      ScorePolicy(fitted, {}, run.spec, run.setup.km, run.setup.validation, run.c.threads);
   ++run.round;
   if (s.de76 < run.best.de76) {
     run.best = s;

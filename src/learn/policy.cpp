@@ -106,8 +106,10 @@ PolicyInfo InfoFromJson(const JsonField& j) {
     if (xi.size() != 2 || delay.size() != 2)
       throw Error("metadata field \"nozzle_range\" must give xi and delay as [lo, hi]");
     info.range.xi_min = xi[0].Number(), info.range.xi_max = xi[1].Number();
-    info.range.delay_min = IntIn(delay[0], 0, o.delay), info.range.delay_max = IntIn(delay[1], 0, o.delay);
-    if (!(info.range.xi_min > 0 && info.range.xi_min <= info.range.xi_max && info.range.xi_max <= 1) ||
+    info.range.delay_min = IntIn(delay[0], 0, o.delay),
+    info.range.delay_max = IntIn(delay[1], 0, o.delay);
+    if (!(info.range.xi_min > 0 && info.range.xi_min <= info.range.xi_max &&
+          info.range.xi_max <= 1) ||
         info.range.delay_min > info.range.delay_max)
       throw Error("metadata field \"nozzle_range\" is not a range inside xi (0, 1]");
   }
@@ -179,7 +181,9 @@ struct Segments {
   int count = 0;
   int state_size = 0;
   std::vector<double> guess, end_state;
-  std::int64_t begin(int k) const { return std::min(seq.length, static_cast<std::int64_t>(k) * length); }
+  std::int64_t begin(int k) const {
+    return std::min(seq.length, static_cast<std::int64_t>(k) * length);
+  }
 };
 
 // The first pass over segments [k0, k0 + count), stepped as one batch in one environment: the
@@ -204,7 +208,8 @@ void FirstPass(const ActorKernel& kernel, const ObservationSpec& spec, const Kub
   auto keep_states = [&](std::vector<double>& into) {
     for (int k = 0; k < count; ++k) {
       auto st = env.state(k);
-      std::copy(st.begin(), st.end(), into.begin() + static_cast<std::ptrdiff_t>(k0 + k) * s.state_size);
+      std::copy(st.begin(), st.end(),
+                into.begin() + static_cast<std::ptrdiff_t>(k0 + k) * s.state_size);
     }
   };
   for (int k = 0; k < count; ++k)
@@ -215,8 +220,9 @@ void FirstPass(const ActorKernel& kernel, const ObservationSpec& spec, const Kub
   }
   keep_states(s.guess);
   for (int k = 0; k < count; ++k)
-    env.Start(k, s.seq, s.begin(k0 + k), s.begin(k0 + k + 1),
-              k0 + k == 0 ? nullptr : s.guess.data() + static_cast<std::size_t>(k0 + k) * s.state_size);
+    env.Start(
+        k, s.seq, s.begin(k0 + k), s.begin(k0 + k + 1),
+        k0 + k == 0 ? nullptr : s.guess.data() + static_cast<std::size_t>(k0 + k) * s.state_size);
   while (!all_done()) {
     for (int k = 0; k < count; ++k) at[k] = env.step(k);
     actor.Act(env, mean.data());

@@ -193,10 +193,14 @@ struct PpoRun {
 Policy MakePolicy(const PpoRun& run, const Score& last) {
   const Score& naive = run.setup.naive;
   const Score& shift = run.setup.shift;
-  const json summary = {{"iterations", run.iteration}, {"env_steps", run.env_steps},
-                        {"val_de76", last.de76},       {"val_psnr", last.psnr},
-                        {"naive_de76", naive.de76},    {"naive_psnr", naive.psnr},
-                        {"shift_de76", shift.de76},    {"shift_psnr", shift.psnr},
+  const json summary = {{"iterations", run.iteration},
+                        {"env_steps", run.env_steps},
+                        {"val_de76", last.de76},
+                        {"val_psnr", last.psnr},
+                        {"naive_de76", naive.de76},
+                        {"naive_psnr", naive.psnr},
+                        {"shift_de76", shift.de76},
+                        {"shift_psnr", shift.psnr},
                         {"delay_de76", run.setup.delay.de76},
                         {"delay_psnr", run.setup.delay.psnr}};
   return Policy(TrainedPolicyInfo(run.setup, summary.dump(2)), run.model->ExportActor());
@@ -594,11 +598,17 @@ void Finish(const PpoRun& run, TrainResult& result, const TrainProgressFn& progr
   const Score& last = run.last_val;
   result.policy = run.run_dir / "policy.pt";
   if (!std::filesystem::exists(result.policy)) MakePolicy(run, last).Save(result.policy);
-  const json summary = {
-      {"iterations", run.iteration}, {"env_steps", run.env_steps}, {"wall_seconds", result.seconds},
-      {"val_de76", last.de76},       {"val_psnr", last.psnr},      {"naive_de76", naive.de76},
-      {"naive_psnr", naive.psnr},    {"shift_de76", shift.de76},   {"shift_psnr", shift.psnr},
-      {"delay_de76", run.setup.delay.de76}, {"delay_psnr", run.setup.delay.psnr}};
+  const json summary = {{"iterations", run.iteration},
+                        {"env_steps", run.env_steps},
+                        {"wall_seconds", result.seconds},
+                        {"val_de76", last.de76},
+                        {"val_psnr", last.psnr},
+                        {"naive_de76", naive.de76},
+                        {"naive_psnr", naive.psnr},
+                        {"shift_de76", shift.de76},
+                        {"shift_psnr", shift.psnr},
+                        {"delay_de76", run.setup.delay.de76},
+                        {"delay_psnr", run.setup.delay.psnr}};
   WriteFileAtomically(run.run_dir / "summary.json", summary.dump(2) + "\n");
   if (!progress) return;
   TrainProgress p;

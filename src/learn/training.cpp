@@ -107,12 +107,11 @@ CurvePanel ValidationPanel(std::string title, std::string x_label, std::string y
   auto line = [&](const char* label, const char* color, double y) {
     return CurveSeries{label, color, {0.0, x1}, {y, y}, true};
   };
-  return CurvePanel{
-      std::move(title),
-      std::move(x_label),
-      std::move(y_label),
-      {std::move(policy), line("naive", "#7f8c8d", naive), line("shift rule", "#27ae60", shift),
-       line("delay", "#8e44ad", delay)}};
+  return CurvePanel{std::move(title),
+                    std::move(x_label),
+                    std::move(y_label),
+                    {std::move(policy), line("naive", "#7f8c8d", naive),
+                     line("shift rule", "#27ae60", shift), line("delay", "#8e44ad", delay)}};
 }
 
 void WriteCurveFiles(const std::filesystem::path& dir, const std::string& stem,

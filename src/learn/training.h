@@ -38,8 +38,8 @@ struct TrainingSetup {
   NozzleParams nozzle;
   Dataset data;
   std::vector<std::int64_t> usable;  // images at least a crop in size
-  std::vector<Crop> validation;  // each with its nozzle (DrawNozzle from the crop's seed)
-  Score naive, shift, delay;     // the baselines on the validation crops
+  std::vector<Crop> validation;      // each with its nozzle (DrawNozzle from the crop's seed)
+  Score naive, shift, delay;         // the baselines on the validation crops
 
   // A nozzle of the configured range (TrainConfig::Range): `nozzle` itself without drawing when
   // the range is one nozzle, else xi uniform and the delay a uniform integer (two draws).
@@ -62,8 +62,7 @@ PolicyInfo TrainedPolicyInfo(const TrainingSetup& setup, std::string summary);
 // A panel of a validation metric against training progress: the policy's series and the naive,
 // shift-rule and delay baselines as dashed lines from x = 0 to `x1`.
 CurvePanel ValidationPanel(std::string title, std::string x_label, std::string y_label,
-                           CurveSeries policy, double naive, double shift, double delay,
-                           double x1);
+                           CurveSeries policy, double naive, double shift, double delay, double x1);
 
 // Writes a curve's two files into `dir` atomically: STEM.csv (`csv`) and STEM.svg (the panels).
 void WriteCurveFiles(const std::filesystem::path& dir, const std::string& stem,
