@@ -190,20 +190,18 @@ struct PpoRun {
   double best_de76 = std::numeric_limits<double>::infinity();
 };
 
+// The run's counters, the validation score `last` and the baselines' (a policy file's summary;
+// summary.json adds the wall time).
+json Summary(const PpoRun& run, const Score& last) {
+  const TrainingSetup& s = run.setup;
+  return {{"iterations", run.iteration}, {"env_steps", run.env_steps}, {"val_de76", last.de76},
+          {"val_psnr", last.psnr},       {"naive_de76", s.naive.de76}, {"naive_psnr", s.naive.psnr},
+          {"shift_de76", s.shift.de76},  {"shift_psnr", s.shift.psnr}, {"delay_de76", s.delay.de76},
+          {"delay_psnr", s.delay.psnr}};
+}
+
 Policy MakePolicy(const PpoRun& run, const Score& last) {
-  const Score& naive = run.setup.naive;
-  const Score& shift = run.setup.shift;
-  const json summary = {{"iterations", run.iteration},
-                        {"env_steps", run.env_steps},
-                        {"val_de76", last.de76},
-                        {"val_psnr", last.psnr},
-                        {"naive_de76", naive.de76},
-                        {"naive_psnr", naive.psnr},
-                        {"shift_de76", shift.de76},
-                        {"shift_psnr", shift.psnr},
-                        {"delay_de76", run.setup.delay.de76},
-                        {"delay_psnr", run.setup.delay.psnr}};
-  return Policy(TrainedPolicyInfo(run.setup, summary.dump(2)), run.model->ExportActor());
+  return Policy(TrainedPolicyInfo(run.setup, Summary(run, last).dump(2)), run.model->ExportActor());
 }
 
 // The deterministic policy on the validation crops; remembered as the last validation.
@@ -593,22 +591,11 @@ TrainResult FinalResult(const PpoRun& run, int imitation_rounds) {
 
 // Finishes a completed run: policy.pt (if no checkpoint wrote it), summary.json, progress.
 void Finish(const PpoRun& run, TrainResult& result, const TrainProgressFn& progress) {
-  const Score& naive = run.setup.naive;
-  const Score& shift = run.setup.shift;
   const Score& last = run.last_val;
   result.policy = run.run_dir / "policy.pt";
   if (!std::filesystem::exists(result.policy)) MakePolicy(run, last).Save(result.policy);
-  const json summary = {{"iterations", run.iteration},
-                        {"env_steps", run.env_steps},
-                        {"wall_seconds", result.seconds},
-                        {"val_de76", last.de76},
-                        {"val_psnr", last.psnr},
-                        {"naive_de76", naive.de76},
-                        {"naive_psnr", naive.psnr},
-                        {"shift_de76", shift.de76},
-                        {"shift_psnr", shift.psnr},
-                        {"delay_de76", run.setup.delay.de76},
-                        {"delay_psnr", run.setup.delay.psnr}};
+  json summary = Summary(run, last);
+  summary["wall_seconds"] = result.seconds;
   WriteFileAtomically(run.run_dir / "summary.json", summary.dump(2) + "\n");
   if (!progress) return;
   TrainProgress p;
