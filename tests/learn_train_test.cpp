@@ -76,7 +76,7 @@ TEST(LearnConfig, ParsesValidatesAndRoundTrips) {
   EXPECT_THROW(ParseTrainConfig("{", "syntax"), Error);
   // The shipped configurations parse.
   for (const char* f : {"configs/default.json", "configs/paper-network.json", "configs/ppo.json",
-                        "configs/paper.json"})
+                        "configs/ppo-finetune.json", "configs/paper.json"})
     EXPECT_NO_THROW(LoadTrainConfig(std::filesystem::path(FUSEDEP_SOURCE_DIR) / f)) << f;
 }
 
