@@ -48,6 +48,7 @@ BatchEnv::BatchEnv(const ObservationSpec& spec, const KubelkaMunk& km, const Noz
   default_.resize(static_cast<std::size_t>(slots) * n_);
   for (int e = 0; e < slots; ++e) std::copy(reset.begin(), reset.end(), default_.begin() + e * n_);
   base_.assign(static_cast<std::size_t>(slots) * n_, 0.0);
+  predicted_.assign(static_cast<std::size_t>(slots) * n_, 0.0);
   gate_.assign(slots, 0.0);
   seq_.assign(slots, Sequence{});
   t_.assign(slots, 0);
@@ -220,11 +221,12 @@ void BatchEnv::DelayInputs(int slot) {
   const std::int64_t s = t_[slot] + nozzle_[slot].delay;  // the pixel u_t first reaches
   double* d = base_.data() + static_cast<std::size_t>(slot) * n;
   if (s >= q.length) {  // reaches none: the last inverse, as the delay controller issues
+    PredictedChamber(slot, predicted_.data() + static_cast<std::size_t>(slot) * n);
     std::copy_n(q.inverse + (q.length - 1) * n, n, d);
     gate_[slot] = 0.0;
     return;
   }
-  double p[kMaxMaterials];
+  double* p = predicted_.data() + static_cast<std::size_t>(slot) * n;
   PredictedChamber(slot, p);
   DelayStep(km_, p, q.inverse + s * n, q.lab + s * 3, n, xi, 1.0, d);
   // The most negative deadbeat entry over the window, the chamber tracking the targets.
@@ -257,8 +259,7 @@ void BatchEnv::Observe(int slot) {
   if (spec_.nozzle_inputs) {
     DelayInputs(slot);
     float* x = extra_buf_.data() + static_cast<std::size_t>(slot) * extra_;
-    double m[kMaxMaterials];
-    PredictedChamber(slot, m);
+    const double* m = predicted_.data() + static_cast<std::size_t>(slot) * n;  // DelayInputs'
     const double* d = delay_command(slot);
     for (int i = 0; i < n; ++i) x[i] = static_cast<float>(m[i]);
     for (int i = 0; i < n; ++i) x[n + i] = static_cast<float>(d[i]);

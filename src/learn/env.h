@@ -119,7 +119,8 @@ class BatchEnv {
   const double* Mix(int slot, const double* u);
   void Observe(int slot);
 
-  // The delay rule's command and the gate for the slot's state (nozzle_inputs).
+  // The predicted chamber, the delay rule's command and the gate for the slot's state
+  // (nozzle_inputs).
   void DelayInputs(int slot);
 
   ObservationSpec spec_;
@@ -134,6 +135,7 @@ class BatchEnv {
   std::vector<NozzleParams> nozzle_;  // per slot
   std::vector<double> default_;       // per slot: its nozzle's reset mixture
   std::vector<double> base_;          // per slot: delay's command (nozzle_inputs)
+  std::vector<double> predicted_;     // per slot: the predicted chamber it was computed for
   std::vector<double> gate_;          // per slot
   std::vector<Sequence> seq_;
   std::vector<std::int64_t> t_;
