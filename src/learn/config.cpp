@@ -288,8 +288,8 @@ void Validate(const TrainConfig& c) {
           "in [1, 1000]");
   if (c.imitation_rounds > 0) {
     Require(c.observation.action != ActionMode::kResidual, "action",
-            "softmax or residual_log with imitation (the projected residual has no gradient "
-            "through its clipped entries)");
+            "softmax, residual_log or delay_residual with imitation (the projected residual has no "
+            "gradient through its clipped entries)");
     Require(!c.mean_command, "mean_command",
             "false with imitation (imitation fits the command of the mean action)");
   }

@@ -178,7 +178,6 @@ class GatedActor {
 struct Segments {
   Sequence seq;
   std::int64_t length = 0;  // steps per segment
-  int count = 0;
   int state_size = 0;
   std::vector<double> guess, end_state;
   std::int64_t begin(int k) const {
@@ -433,7 +432,6 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
   Segments segments;
   segments.seq = seq;
   segments.length = seg;
-  segments.count = k_count;
   segments.state_size = state_size;
   segments.guess.resize(static_cast<std::size_t>(k_count) * state_size);
   segments.end_state.resize(static_cast<std::size_t>(k_count) * state_size);
