@@ -102,6 +102,10 @@ void AddControllerOptions(CLI::App* cmd, ControllerOptions& o) {
   cmd->add_option("--policy", o.policy,
                   "Policy file of the learned controller (default: the "
                   "bundled models/default-policy.pt)");
+  cmd->add_flag_function(
+      "--no-shield", [&o](std::int64_t) { o.learned.shield = false; },
+      "learned controller: the network's plan as it is, without the shield that replaces a "
+      "chunk of it by delay's where the model says delay's would be better");
   cmd->add_option("--delay-feedback", o.delay.feedback,
                   "delay controller: weight of its closed-loop correction in [0, 1] (0: the "
                   "plain shift by the delay)")

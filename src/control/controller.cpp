@@ -152,6 +152,13 @@ PrintPlan Controller::PlanPrint(const PlanInput& input) {
 void Validate(const ControllerOptions& options) {
   if (options.threads < 0)
     throw Error(fmt::format("controller option threads must be >= 0, got {}", options.threads));
+  if (options.learned.chunk < 1)
+    throw Error(fmt::format("controller option learned.chunk must be >= 1, got {}",
+                            options.learned.chunk));
+  if (options.learned.lookahead < -1)
+    throw Error(fmt::format(
+        "controller option learned.lookahead must be >= 0 (or -1, automatic), got {}",
+        options.learned.lookahead));
   const double beta = options.delay.feedback;
   if (!(beta >= 0.0 && beta <= 1.0))
     throw Error(fmt::format("controller option delay.feedback must be in [0, 1], got {}", beta));
@@ -162,11 +169,20 @@ ControllerOptions ControllerOptionsFromJson(const nlohmann::json& json) {
   if (!json.is_object())
     throw Error(
         fmt::format("controller options: expected a JSON object, got {}", json.type_name()));
-  RejectUnknownKeys(json, {"threads", "policy", "delay", "optimal"}, "");
+  RejectUnknownKeys(json, {"threads", "policy", "learned", "delay", "optimal"}, "");
   const JsonField f(json, "controller options");
   ControllerOptions o;
   ReadIfPresent(f["threads"], o.threads);
   ReadIfPresent(f["policy"], o.policy);
+  if (const auto it = json.find("learned"); it != json.end()) {
+    if (!it->is_object())
+      throw Error(
+          fmt::format("controller options: learned must be an object, got {}", it->type_name()));
+    RejectUnknownKeys(*it, {"shield", "chunk", "lookahead"}, "learned.");
+    ReadIfPresent(f["learned"]["shield"], o.learned.shield);
+    ReadIfPresent(f["learned"]["chunk"], o.learned.chunk);
+    ReadIfPresent(f["learned"]["lookahead"], o.learned.lookahead);
+  }
   if (const auto it = json.find("delay"); it != json.end()) {
     if (!it->is_object())
       throw Error(
@@ -183,6 +199,10 @@ ControllerOptions ControllerOptionsFromJson(const nlohmann::json& json) {
 nlohmann::json ToJson(const ControllerOptions& o) {
   return {{"threads", o.threads},
           {"policy", o.policy},
+          {"learned",
+           {{"shield", o.learned.shield},
+            {"chunk", o.learned.chunk},
+            {"lookahead", o.learned.lookahead}}},
           {"delay", {{"feedback", o.delay.feedback}}},
           {"optimal", ToJson(o.optimal)}};
 }

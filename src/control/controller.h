@@ -82,15 +82,30 @@ struct DelayOptions {
   double feedback = 1.0;
 };
 
-// Every planner's options, one tree. JSON: {"threads": 0, "policy": "", "delay": {"feedback":
-// 1}, "optimal": {...}}; every key is optional and takes the default shown ("optimal": the keys
-// of OptimalOptions, control/optimal_options.h).
+// Options of the "learned" planner's shield (learn/shield.h): the policy's plan checked through
+// the model, chunk by chunk, against delay's, and a chunk replaced where delay's would be better.
+struct LearnedOptions {
+  // JSON "shield": on by default; off gives the network's plan as it is (for research).
+  bool shield = true;
+  // JSON "chunk": steps per decision (>= 1).
+  std::int64_t chunk = 32;
+  // JSON "lookahead": steps of delay after a chunk by which both candidates are judged (>= 0);
+  // -1: 2 n + 16 for a nozzle of n steps' delay.
+  std::int64_t lookahead = -1;
+};
+
+// Every planner's options, one tree. JSON: {"threads": 0, "policy": "", "learned": {"shield":
+// true, "chunk": 32, "lookahead": -1}, "delay": {"feedback": 1}, "optimal": {...}}; every key is
+// optional and takes the default shown ("optimal": the keys of OptimalOptions,
+// control/optimal_options.h).
 struct ControllerOptions {
   // JSON "threads": worker threads for planners that parallelise; 0 uses all cores. Results
   // never depend on it.
   int threads = 0;
   // JSON "policy": the policy file of the "learned" planner; empty means the bundled one.
   std::string policy;
+  // JSON "learned": options of the "learned" planner.
+  LearnedOptions learned;
   // JSON "delay": options of the "delay" controller (and of optimal's warm start).
   DelayOptions delay;
   // JSON "optimal": options of the "optimal" controller.

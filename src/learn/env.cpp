@@ -149,10 +149,24 @@ const double* BatchEnv::Mix(int slot, const double* u) {
   return chamber;
 }
 
-void BatchEnv::Advance(int slot, const double* u) {
-  Mix(slot, u);
+const double* BatchEnv::Advance(int slot, const double* u) {
+  const double* chamber = Mix(slot, u);
   ++t_[slot];
   if (!done(slot)) Observe(slot);
+  return chamber;
+}
+
+void BatchEnv::DelayCommand(int slot, double* u) const {
+  const int n = n_;
+  const Sequence& q = seq_[slot];
+  const std::int64_t s = t_[slot] + nozzle_[slot].delay;  // the pixel u_t first reaches
+  if (s >= q.length) {  // reaches none: the last inverse, as the delay controller issues
+    std::copy_n(q.inverse + (q.length - 1) * n, n, u);
+    return;
+  }
+  double p[kMaxMaterials];
+  PredictedChamber(slot, p);
+  DelayStep(km_, p, q.inverse + s * n, q.lab + s * 3, n, nozzle_[slot].xi, 1.0, u);
 }
 
 void BatchEnv::SetMeanCommand(std::span<const float> sigma) {

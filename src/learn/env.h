@@ -108,8 +108,13 @@ class BatchEnv {
   // policy issues on average, and training optimises the latter. Empty sigma: Command(m).
   void SetMeanCommand(std::span<const float> sigma);
 
-  // Steps one slot (not done) with a command u (materials values) instead of an action.
-  void Advance(int slot, const double* u);
+  // Steps one slot (not done) with a command u (materials values) instead of an action; returns
+  // the deposited chamber (materials values, valid until the slot is stepped or started again).
+  const double* Advance(int slot, const double* u);
+
+  // The delay rule's command (control/delay.h, feedback 1) in the slot's current state, for any
+  // spec: the command the delay controller issues in this state (the shield's fallback).
+  void DelayCommand(int slot, double* u) const;
 
   // The command an action gives in state t of `slot` (for evaluation without stepping).
   void Command(int slot, const float* action, double* u) const;

@@ -3,7 +3,10 @@
 // program links the whole layer, so this file's registration is never dropped).
 //
 // The policy sees the targets ahead and the nozzle state, not the job's weights: it plans every
-// step as if it counted (a policy trained with weights would need them in its state).
+// step as if it counted (a policy trained with weights would need them in its state). Its plan
+// then goes through the shield (learn/shield.h, on unless options.learned.shield is off): chunk
+// by chunk, through the model, it is kept where it is no worse than the delay rule's and replaced
+// by delay's where it would be worse; the shield weighs each step's error by the job's weight.
 #include <fmt/format.h>
 
 #include <cmath>
@@ -11,6 +14,7 @@
 
 #include "control/controller.h"
 #include "learn/policy.h"
+#include "learn/shield.h"
 
 namespace fusedep::learn {
 namespace {
@@ -22,7 +26,8 @@ class LearnedController : public Controller {
   explicit LearnedController(const ControllerOptions& options)
       : policy_(LoadPolicy(options.policy.empty() ? DefaultPolicyPath()
                                                   : std::filesystem::path(options.policy))),
-        threads_(options.threads) {}
+        threads_(options.threads),
+        learned_(options.learned) {}
   std::string name() const override { return "learned"; }
 
  protected:
@@ -32,8 +37,17 @@ class LearnedController : public Controller {
     run.threads = threads_;
     if (progress) progress(0.0, "");
     Mixtures u = policy_.Commands(job.target_lab, job.inverse, *job.km, job.nozzle, run);
+    if (!learned_.shield) {
+      if (progress) progress(1.0, "");
+      return u;
+    }
+    if (progress) progress(0.5, "shield");
+    ShieldOptions shield;
+    shield.chunk = learned_.chunk;
+    shield.lookahead = learned_.lookahead;
+    Mixtures shielded = ShieldPolicy(job, policy_, u, shield);
     if (progress) progress(1.0, "");
-    return u;
+    return shielded;
   }
 
   std::vector<std::string> Warnings(const Job& job) const override {
@@ -49,6 +63,7 @@ class LearnedController : public Controller {
  private:
   Policy policy_;
   int threads_;
+  LearnedOptions learned_;
 };
 
 [[maybe_unused]] const bool kRegistered = [] {

@@ -383,6 +383,37 @@ Policy ParsePolicy(const std::string& bytes, const std::string& origin) {
   }
 }
 
+struct PolicyStepper::Impl {
+  BatchEnv env;
+  GatedActor actor;
+  std::vector<float> mean;
+  std::vector<double> deposited;
+  Impl(const Policy::Impl& p, const KubelkaMunk& km, const NozzleParams& nozzle,
+       const std::vector<float>& sigma)
+      : env(p.info.observation, km, nozzle, 1),
+        actor(p.kernel, env),
+        mean(static_cast<std::size_t>(km.materials())),
+        deposited(static_cast<std::size_t>(km.materials())) {
+    env.SetMeanCommand(sigma);
+  }
+};
+
+PolicyStepper::PolicyStepper(const Policy& policy, const KubelkaMunk& km,
+                             const NozzleParams& nozzle) {
+  policy.CheckCompatible(km.materials(), nozzle);
+  impl_ = std::make_unique<Impl>(*policy.impl_, km, nozzle, policy.Sigma());
+}
+PolicyStepper::PolicyStepper(PolicyStepper&&) noexcept = default;
+PolicyStepper::~PolicyStepper() = default;
+
+BatchEnv& PolicyStepper::env() { return impl_->env; }
+
+const double* PolicyStepper::Step(double* u) {
+  impl_->actor.Act(impl_->env, impl_->mean.data());
+  impl_->env.Step(impl_->mean.data(), u, impl_->deposited.data(), nullptr);
+  return impl_->deposited.data();
+}
+
 Policy LoadPolicy(const std::filesystem::path& file) {
   return ParsePolicy(ReadFile(file, kMaxPolicyBytes), file.string());
 }

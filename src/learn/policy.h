@@ -34,6 +34,7 @@
 #include "color/kubelka_munk.h"
 #include "color/mixture.h"
 #include "learn/config.h"
+#include "learn/env.h"
 #include "learn/kernel.h"
 #include "print/nozzle.h"
 
@@ -101,6 +102,27 @@ class Policy {
 
   // The actor's parameters (names and shapes as NetShapes gives them).
   const std::vector<TensorData>& tensors() const;
+
+ private:
+  friend class PolicyStepper;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// The policy driven one step at a time in a one-slot environment, from any nozzle state: the
+// commands Commands gives (the same arithmetic: mean command, gate), for planners that restart
+// it from states of their own (learn/shield.h). The policy must outlive it.
+class PolicyStepper {
+ public:
+  PolicyStepper(const Policy& policy, const KubelkaMunk& km, const NozzleParams& nozzle);
+  PolicyStepper(PolicyStepper&&) noexcept;
+  ~PolicyStepper();
+
+  // The environment: Start it on a sequence (from a state), then Step.
+  BatchEnv& env();
+  // The policy's command in the current state into u (materials values), then the step; returns
+  // the deposited chamber (valid until the next step or start).
+  const double* Step(double* u);
 
  private:
   struct Impl;

@@ -1,0 +1,70 @@
+// The shield of the learned planner: a proposed plan checked through the model, chunk by chunk,
+// against the delay rule, so that what is printed is never worse than the hand-made rule the
+// policy is meant to beat, wherever the network is imprecise.
+//
+// The path is cut into chunks of `chunk` steps. From the nozzle state the plan reaches at a
+// chunk's start, two candidates are simulated (BatchEnv: the nozzle arithmetic of the printer's
+// simulator and the Kubelka-Munk colour of each deposit):
+//   the proposal over the chunk, then the delay rule over the next `lookahead` steps;
+//   the delay rule over the chunk and the same lookahead.
+// Each step's colour error e_t = DeltaE76(deposit, target) counts with the job's weight w_t and is
+// summed twice, as sum w e (the mean DeltaE76) and as sum w e^2 (a squared error, PSNR's kind).
+// The proposal's chunk is kept when neither of its sums exceeds delay's; otherwise the chunk is
+// delay's. Only the chunk is committed. The lookahead makes a candidate pay for what its last
+// commands do after the chunk (the dead volume holds them back n steps, the chamber mixes them
+// in over more), judged by the same continuation for both.
+//
+// Why the whole plan is then no worse than delay's own: each choice is at most as costly as
+// running delay from the same state to the lookahead's end, and delay forgets its start state
+// within about n steps wherever its deadbeat is feasible, so the chunk-by-chunk comparison adds
+// up to one against delay's plan from the reset state (tests check the sums on procedural images
+// across the nozzle range; a lookahead too short for a nozzle that forgets slowly weakens it).
+//
+// Where the proposal issues the delay rule's own command at every step of a chunk, the two
+// candidates are the same plan and nothing is simulated twice.
+#pragma once
+#include <cstdint>
+#include <span>
+
+#include "color/mixture.h"
+#include "control/controller.h"
+
+namespace fusedep::learn {
+
+class Policy;
+
+// A plan proposed step by step from any nozzle state (BatchEnv's state layout).
+class Proposal {
+ public:
+  virtual ~Proposal() = default;
+  // Restarts at step `t` (a chunk's start) from nozzle state `state`, for steps up to `end`.
+  virtual void Start(std::int64_t t, std::int64_t end, std::span<const double> state) = 0;
+  // The command for the current step into u (materials values), then steps on. Returns true
+  // when u is exactly the delay rule's command for the current state.
+  virtual bool Next(double* u) = 0;
+};
+
+struct ShieldOptions {
+  std::int64_t chunk = 32;      // steps per decision, >= 1
+  std::int64_t lookahead = -1;  // steps of delay after a chunk; -1: 2 n + 16
+};
+
+struct ShieldStats {
+  std::int64_t chunks = 0;
+  std::int64_t kept = 0;       // chunks of the proposal's (identical ones included)
+  std::int64_t identical = 0;  // chunks where the proposal issued delay's commands throughout
+  std::int64_t replaced = 0;   // chunks replaced by delay's
+  std::int64_t rerun_steps = 0;  // policy steps re-run from a state its own plan did not reach
+};
+
+// The shielded plan (T x N) of `job` for `proposal`. Throws Error for invalid options.
+Mixtures Shield(const Job& job, Proposal& proposal, const ShieldOptions& options = {},
+                ShieldStats* stats = nullptr);
+
+// The policy's own plan `learned` (Policy::Commands for the job), shielded: the proposal replays
+// `learned` while the shielded plan is on the policy's trajectory and runs the policy itself
+// (PolicyStepper) from any other state, until it meets its trajectory again.
+Mixtures ShieldPolicy(const Job& job, const Policy& policy, const Mixtures& learned,
+                      const ShieldOptions& options = {}, ShieldStats* stats = nullptr);
+
+}  // namespace fusedep::learn
