@@ -151,11 +151,16 @@ TEST(ControllerOptions, JsonRoundTripDefaultsAndErrors) {
 
   nlohmann::json j = {{"threads", 3},
                       {"policy", "p.pt"},
+                      {"learned", {{"shield", false}, {"chunk", 16}, {"lookahead", 7}}},
                       {"delay", {{"feedback", 0.25}}},
                       {"optimal", {{"iterations", 9}, {"solver", "spg"}}}};
   const ControllerOptions o = ControllerOptionsFromJson(j);
   EXPECT_EQ(o.threads, 3);
   EXPECT_EQ(o.policy, "p.pt");
+  EXPECT_FALSE(o.learned.shield);
+  EXPECT_EQ(o.learned.chunk, 16);
+  EXPECT_EQ(o.learned.lookahead, 7);
+  EXPECT_TRUE(defaults.learned.shield);
   EXPECT_EQ(o.delay.feedback, 0.25);
   EXPECT_EQ(o.optimal.iterations, 9);  // the optimal branch of the one tree
   EXPECT_EQ(o.optimal.solver, OptimalSolver::kSpg);

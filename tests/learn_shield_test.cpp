@@ -1,9 +1,8 @@
 // The shield of the learned planner (learn/shield.h): its fallback is the delay controller's own
-// plan, every chunk it commits is the policy's or delay's from the state the plan reached, and the
-// shielded plan of the shipped policy is no worse than delay's on the sums it checks, scored by
-// the printer's simulator, for nozzles across the policy's range.
-#include "learn/shield.h"
-
+// plan, every chunk it commits is the policy's correction or delay's command from the state the
+// plan reached, the plan does not depend on the thread count, and the shielded plan of the shipped
+// policy is no worse than delay's on the sums it checks, scored by the printer's simulator, for
+// nozzles across the policy's range.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -17,6 +16,7 @@
 #include "learn/data.h"
 #include "learn/env.h"
 #include "learn/policy.h"
+#include "learn/shield.h"
 #include "print/nozzle.h"
 #include "support/run_cli.h"
 #include "support/small_gamut.h"
@@ -63,6 +63,10 @@ class RuleProposal : public Proposal {
   bool delay_;
 };
 
+ProposalFactory Rule(const Job& job, bool delay) {
+  return [&job, delay] { return std::unique_ptr<Proposal>(new RuleProposal(job, delay)); };
+}
+
 struct Sums {
   double sum = 0, squared = 0;
 };
@@ -96,16 +100,14 @@ TEST_F(Shield, FallsBackToTheDelayControllersPlan) {
     const Job& job = mapped->job;
     const Mixtures rule = MakeController("delay")->Plan(job);
     // Delay proposed: every chunk identical, the plan delay's bit for bit.
-    RuleProposal same(job, true);
     ShieldStats stats;
-    const Mixtures echoed = learn::Shield(job, same, {}, &stats);
+    const Mixtures echoed = learn::Shield(job, Rule(job, true), {}, &stats);
     EXPECT_EQ(echoed.w, rule.w) << "xi " << xi << " n " << delay;
     EXPECT_EQ(stats.identical, stats.chunks);
     // Naive proposed: replaced wherever it would be worse; the plan is delay's.
-    RuleProposal naive(job, false);
     ShieldOptions options;
     options.chunk = 16;
-    const Mixtures shielded = learn::Shield(job, naive, options, &stats);
+    const Mixtures shielded = learn::Shield(job, Rule(job, false), options, &stats);
     EXPECT_GT(stats.replaced, 0);
     ASSERT_EQ(shielded.w.size(), rule.w.size());
     for (std::size_t i = 0; i < rule.w.size(); ++i)
@@ -113,44 +115,58 @@ TEST_F(Shield, FallsBackToTheDelayControllersPlan) {
   }
 }
 
-// Each committed chunk is, bit for bit, the policy's commands or delay's from the state the plan
-// reached at the chunk's start; both kinds occur, and the policy is re-run from states its own
-// plan never reached.
+// Each committed chunk is, bit for bit, the policy's correction (its traced actions applied to
+// delay's command, as the policy's environment applies them) or delay's command, from the state
+// the plan reached at the chunk's start; both kinds occur; and the plan is the same on 1, 2 or 3
+// threads (parts shielded from guessed states, then repaired).
 TEST_F(Shield, CommitsThePolicysOrDelaysChunkFromTheTrueState) {
   const Policy policy = LoadPolicy(DefaultPolicyPath());
   const NozzleParams nozzle = Nozzle(0.6, 5);
   const auto mapped = testing::MapJob(*gamut_, *km_, ProceduralImage(7100009, 48, 32), nozzle);
   const Job& job = mapped->job;
-  const Mixtures learned = policy.Commands(job.target_lab, job.inverse, *km_, nozzle);
+  PolicyTrace trace;
+  const Mixtures learned =
+      policy.Commands(job.target_lab, job.inverse, *km_, nozzle, {}, nullptr, &trace);
   ShieldOptions options;
   options.chunk = 24;
   ShieldStats stats;
-  const Mixtures plan = ShieldPolicy(job, policy, learned, options, &stats);
+  const Mixtures plan = ShieldPolicy(job, policy, learned, trace, options, &stats);
   EXPECT_GT(stats.kept - stats.identical, 0)
-      << stats.chunks << " chunks, " << stats.kept << " kept, " << stats.identical
-      << " identical, " << stats.replaced << " replaced";
+      << stats.chunks << " chunks, " << stats.kept << " kept, " << stats.identical << " identical, "
+      << stats.replaced << " replaced";
   EXPECT_GT(stats.replaced, 0);
-  EXPECT_GT(stats.rerun_steps, 0);
   EXPECT_EQ(stats.kept + stats.replaced, stats.chunks);
+  std::int64_t repaired = 0;
+  for (const int threads : {2, 3, 5}) {
+    ShieldOptions parallel = options;
+    parallel.threads = threads;
+    parallel.warmup = threads == 5 ? 0 : 4;  // without warm-up every part starts off the truth
+    ShieldStats st;
+    EXPECT_EQ(ShieldPolicy(job, policy, learned, trace, parallel, &st).w, plan.w) << threads;
+    repaired += st.rerun_chunks;
+  }
+  EXPECT_GT(repaired, 0);  // some part's guessed start state was not the true one
 
   const int n = km_->materials();
   const Sequence seq{job.target_lab.data(), job.inverse.w.data(), job.steps()};
-  PolicyStepper stepper(policy, *km_, nozzle);
-  BatchEnv truth(RuleProposal::Spec(job), *km_, nozzle, 1), rule(RuleProposal::Spec(job), *km_,
-                                                                  nozzle, 1);
+  BatchEnv corrected(policy.info().observation, *km_, nozzle, 1);
+  corrected.SetMeanCommand(policy.Sigma());
+  BatchEnv truth(RuleProposal::Spec(job), *km_, nozzle, 1);
+  BatchEnv rule(RuleProposal::Spec(job), *km_, nozzle, 1);
   truth.Start(0, seq, 0, job.steps());
-  std::vector<double> padded(static_cast<std::size_t>(stepper.env().state_size()), 0.0);
+  std::vector<double> padded(static_cast<std::size_t>(corrected.state_size()), 0.0);
   std::vector<double> u(n);
+  int policy_chunks = 0;
   for (std::int64_t a = 0; a < job.steps(); a += options.chunk) {
     const std::int64_t b = std::min(job.steps(), a + options.chunk);
     const auto s = truth.state(0);
     std::copy(s.begin(), s.end(), padded.begin());
-    stepper.env().Start(0, seq, a, b, padded.data());
+    corrected.Start(0, seq, a, b, padded.data());
     rule.Start(0, seq, a, b, s.data());
     bool is_policy = true, is_delay = true;
     for (std::int64_t t = a; t < b; ++t) {
       const double* want = plan.row(static_cast<std::size_t>(t)).data();
-      stepper.Step(u.data());
+      corrected.Step(trace.actions.data() + t * n, u.data(), nullptr, nullptr);
       is_policy = is_policy && std::memcmp(u.data(), want, sizeof(double) * n) == 0;
       rule.DelayCommand(0, u.data());
       is_delay = is_delay && std::memcmp(u.data(), want, sizeof(double) * n) == 0;
@@ -158,7 +174,9 @@ TEST_F(Shield, CommitsThePolicysOrDelaysChunkFromTheTrueState) {
       truth.Advance(0, want);
     }
     EXPECT_TRUE(is_policy || is_delay) << "chunk at step " << a;
+    policy_chunks += is_policy && !is_delay ? 1 : 0;
   }
+  EXPECT_GT(policy_chunks, 0);
 }
 
 TEST_F(Shield, ShippedPolicyShieldedIsNoWorseThanDelay) {
@@ -169,12 +187,13 @@ TEST_F(Shield, ShippedPolicyShieldedIsNoWorseThanDelay) {
       const NozzleParams nozzle = Nozzle(xi, delay);
       const auto mapped = testing::MapJob(*gamut_, *km_, ProceduralImage(seed, 48, 32), nozzle);
       const Job& job = mapped->job;
-      const Mixtures learned = policy.Commands(job.target_lab, job.inverse, *km_, nozzle);
-      const Sums shielded = Score(*km_, job, ShieldPolicy(job, policy, learned));
+      PolicyTrace trace;
+      const Mixtures learned =
+          policy.Commands(job.target_lab, job.inverse, *km_, nozzle, {}, nullptr, &trace);
+      const Sums shielded = Score(*km_, job, ShieldPolicy(job, policy, learned, trace));
       const Sums rule = Score(*km_, job, MakeController("delay")->Plan(job));
-      const std::string where =
-          "seed " + std::to_string(seed) + " xi " + std::to_string(xi) + " n " +
-          std::to_string(delay);
+      const std::string where = "seed " + std::to_string(seed) + " xi " + std::to_string(xi) +
+                                " n " + std::to_string(delay);
       EXPECT_LE(shielded.sum, rule.sum * (1 + 1e-6)) << where;
       EXPECT_LE(shielded.squared, rule.squared * (1 + 1e-6)) << where;
       ++compared;
@@ -189,16 +208,26 @@ TEST_F(Shield, RejectsBadOptionsAndMismatchedPlans) {
   const auto mapped = testing::MapJob(*gamut_, *km_, ProceduralImage(7100006, 16, 12), nozzle);
   const Job& job = mapped->job;
   const Policy policy = LoadPolicy(DefaultPolicyPath());
+  PolicyTrace trace;
+  const Mixtures learned =
+      policy.Commands(job.target_lab, job.inverse, *km_, nozzle, {}, nullptr, &trace);
   ShieldOptions zero;
   zero.chunk = 0;
-  EXPECT_THROW(ShieldPolicy(job, policy, job.inverse, zero), Error);
+  EXPECT_THROW(ShieldPolicy(job, policy, learned, trace, zero), Error);
   Mixtures short_plan(static_cast<std::size_t>(job.steps() - 1), job.materials());
-  EXPECT_THROW(ShieldPolicy(job, policy, short_plan), Error);
+  EXPECT_THROW(ShieldPolicy(job, policy, short_plan, trace), Error);
+  PolicyTrace short_trace = trace;
+  short_trace.actions.pop_back();
+  EXPECT_THROW(ShieldPolicy(job, policy, learned, short_trace), Error);
+  NozzleParams outside = nozzle;
+  outside.xi = 0.99;  // outside the policy's range
+  Job foreign = job;
+  foreign.nozzle = outside;
+  EXPECT_THROW(ShieldPolicy(foreign, policy, learned, trace), Error);
   EXPECT_THROW(ControllerOptionsFromJson(nlohmann::json::parse(R"({"learned": {"chunk": 0}})")),
                Error);
   EXPECT_THROW(
-      ControllerOptionsFromJson(nlohmann::json::parse(R"({"learned": {"shelid": false}})")),
-      Error);
+      ControllerOptionsFromJson(nlohmann::json::parse(R"({"learned": {"shelid": false}})")), Error);
   const ControllerOptions o =
       ControllerOptionsFromJson(nlohmann::json::parse(R"({"learned": {"shield": false}})"));
   EXPECT_FALSE(o.learned.shield);
@@ -216,11 +245,11 @@ TEST(ShieldCli, LearnedIsShieldedUnlessAskedNotTo) {
         std::filesystem::path(FUSEDEP_SOURCE_DIR) / "data" / "samples" / name, images / name);
   const std::string env = "FUSEDEP_CACHE_DIR=" + testing::Quote((dir.path() / "cache").string());
   auto eval = [&](const std::string& out, const std::string& extra) {
-    const testing::CliResult r = testing::RunFusedep(
-        "eval --images " + testing::Quote(images.string()) +
-            " --controllers learned,delay --lut-grid 9 --width 48 -o " +
-            testing::Quote((dir.path() / out).string()) + " " + extra,
-        env);
+    const testing::CliResult r =
+        testing::RunFusedep("eval --images " + testing::Quote(images.string()) +
+                                " --controllers learned,delay --lut-grid 9 --width 48 -o " +
+                                testing::Quote((dir.path() / out).string()) + " " + extra,
+                            env);
     EXPECT_EQ(r.status, 0) << r.output;
     std::ifstream in(dir.path() / out / "results.json");
     return nlohmann::json::parse(in);

@@ -106,6 +106,15 @@ void AddControllerOptions(CLI::App* cmd, ControllerOptions& o) {
       "--no-shield", [&o](std::int64_t) { o.learned.shield = false; },
       "learned controller: the network's plan as it is, without the shield that replaces a "
       "chunk of it by delay's where the model says delay's would be better");
+  cmd->add_option("--shield-chunk", o.learned.chunk,
+                  "learned controller: steps per decision of the shield")
+      ->check(CLI::Range(std::int64_t{1}, kMaxImagePixels))
+      ->capture_default_str();
+  cmd->add_option("--shield-lookahead", o.learned.lookahead,
+                  "learned controller: steps of delay after a chunk by which the shield judges "
+                  "both candidates (-1: 2 n + 16)")
+      ->check(CLI::Range(std::int64_t{-1}, kMaxImagePixels))
+      ->capture_default_str();
   cmd->add_option("--delay-feedback", o.delay.feedback,
                   "delay controller: weight of its closed-loop correction in [0, 1] (0: the "
                   "plain shift by the delay)")

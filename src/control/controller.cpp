@@ -153,12 +153,12 @@ void Validate(const ControllerOptions& options) {
   if (options.threads < 0)
     throw Error(fmt::format("controller option threads must be >= 0, got {}", options.threads));
   if (options.learned.chunk < 1)
-    throw Error(fmt::format("controller option learned.chunk must be >= 1, got {}",
-                            options.learned.chunk));
+    throw Error(
+        fmt::format("controller option learned.chunk must be >= 1, got {}", options.learned.chunk));
   if (options.learned.lookahead < -1)
-    throw Error(fmt::format(
-        "controller option learned.lookahead must be >= 0 (or -1, automatic), got {}",
-        options.learned.lookahead));
+    throw Error(
+        fmt::format("controller option learned.lookahead must be >= 0 (or -1, automatic), got {}",
+                    options.learned.lookahead));
   const double beta = options.delay.feedback;
   if (!(beta >= 0.0 && beta <= 1.0))
     throw Error(fmt::format("controller option delay.feedback must be in [0, 1], got {}", beta));

@@ -94,6 +94,22 @@ void BatchEnv::Start(int slot, const Sequence& sequence, std::int64_t begin, std
   if (!done(slot)) Observe(slot);
 }
 
+namespace {
+
+// u = softmax(z) (n values), shifted by the largest logit.
+void Softmax(const double* z, int n, double* u) {
+  double mx = z[0];
+  for (int i = 1; i < n; ++i) mx = std::max(mx, z[i]);
+  double sum = 0;
+  for (int i = 0; i < n; ++i) {
+    u[i] = std::exp(z[i] - mx);
+    sum += u[i];
+  }
+  for (int i = 0; i < n; ++i) u[i] /= sum;
+}
+
+}  // namespace
+
 void BatchEnv::Command(int slot, const float* a, double* u) const {
   const int n = n_;
   // Logits: the action itself, or (log-space residual) the log of the shift rule's command
@@ -122,13 +138,32 @@ void BatchEnv::Command(int slot, const float* a, double* u) const {
       z[i] = static_cast<double>(a[i]) +
              (spec_.action == ActionMode::kResidualLog ? std::log(base[i] + kResidualLogEps) : 0.0);
   }
-  double mx = z[0];
-  for (int i = 1; i < n; ++i) mx = std::max(mx, z[i]);
-  double sum = 0;
-  for (int i = 0; i < n; ++i) {
-    u[i] = std::exp(z[i] - mx);
-    sum += u[i];
+  Softmax(z, n, u);
+}
+
+void BatchEnv::MeanResidualCommand(int slot, const float* a, double* u) const {
+  // Command() per sample, with the logarithms of delay's command taken once.
+  const int n = n_;
+  const double* d = delay_command(slot);
+  const double g = gate_[slot];
+  std::fill(u, u + n, 0.0);
+  if (g == 0.0) {
+    for (int k = 0; k < kMeanCommandSamples; ++k)
+      for (int i = 0; i < n; ++i) u[i] += d[i];
+  } else {
+    double log_d[kMaxMaterials] = {}, z[kMaxMaterials] = {}, uk[kMaxMaterials] = {};
+    for (int i = 0; i < n; ++i) log_d[i] = std::log(d[i] + kResidualLogEps);
+    for (int k = 0; k < kMeanCommandSamples; ++k) {
+      for (int i = 0; i < n; ++i) {
+        const float sample = a[i] + sigma_[i] * noise_[k * n + i];
+        z[i] = log_d[i] + g * static_cast<double>(sample);
+      }
+      Softmax(z, n, uk);
+      for (int i = 0; i < n; ++i) u[i] += uk[i];
+    }
   }
+  double sum = 0;
+  for (int i = 0; i < n; ++i) sum += u[i];
   for (int i = 0; i < n; ++i) u[i] /= sum;
 }
 
@@ -195,6 +230,8 @@ void BatchEnv::Step(const float* actions, double* commands, double* deposited, f
     const float* a = actions + static_cast<std::size_t>(e) * n;
     if (sigma_.empty()) {
       Command(e, a, u);
+    } else if (spec_.action == ActionMode::kDelayResidual) {
+      MeanResidualCommand(e, a, u);
     } else {
       float sample[kMaxMaterials];
       double uk[kMaxMaterials];

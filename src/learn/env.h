@@ -120,6 +120,8 @@ class BatchEnv {
   void Command(int slot, const float* action, double* u) const;
 
  private:
+  // SetMeanCommand's command for a delay_residual action mean a (as Command per sample).
+  void MeanResidualCommand(int slot, const float* a, double* u) const;
   // Mixes command u into the slot's nozzle state; returns the deposited chamber.
   const double* Mix(int slot, const double* u);
   void Observe(int slot);

@@ -36,7 +36,9 @@ class LearnedController : public Controller {
     PolicyRunOptions run;
     run.threads = threads_;
     if (progress) progress(0.0, "");
-    Mixtures u = policy_.Commands(job.target_lab, job.inverse, *job.km, job.nozzle, run);
+    PolicyTrace trace;
+    Mixtures u = policy_.Commands(job.target_lab, job.inverse, *job.km, job.nozzle, run, nullptr,
+                                  learned_.shield ? &trace : nullptr);
     if (!learned_.shield) {
       if (progress) progress(1.0, "");
       return u;
@@ -45,7 +47,8 @@ class LearnedController : public Controller {
     ShieldOptions shield;
     shield.chunk = learned_.chunk;
     shield.lookahead = learned_.lookahead;
-    Mixtures shielded = ShieldPolicy(job, policy_, u, shield);
+    shield.threads = threads_;
+    Mixtures shielded = ShieldPolicy(job, policy_, u, trace, shield);
     if (progress) progress(1.0, "");
     return shielded;
   }

@@ -191,7 +191,7 @@ struct Segments {
 // written into `out`.
 void FirstPass(const ActorKernel& kernel, const ObservationSpec& spec, const KubelkaMunk& km,
                const NozzleParams& nozzle, const std::vector<float>& sigma, int warmup, int k0,
-               int count, Segments& s, Mixtures& out) {
+               int count, Segments& s, Mixtures& out, PolicyTrace* trace) {
   const int n = km.materials();
   BatchEnv env(spec, km, nozzle, count);
   env.SetMeanCommand(sigma);
@@ -222,13 +222,20 @@ void FirstPass(const ActorKernel& kernel, const ObservationSpec& spec, const Kub
     env.Start(
         k, s.seq, s.begin(k0 + k), s.begin(k0 + k + 1),
         k0 + k == 0 ? nullptr : s.guess.data() + static_cast<std::size_t>(k0 + k) * s.state_size);
+  const bool gated = spec.action == ActionMode::kDelayResidual && spec.nozzle_inputs;
   while (!all_done()) {
-    for (int k = 0; k < count; ++k) at[k] = env.step(k);
+    for (int k = 0; k < count; ++k) {
+      at[k] = env.step(k);
+      if (trace && at[k] < s.begin(k0 + k + 1))
+        trace->delay[at[k]] = gated && env.gate(k) == 0.0 ? 1 : 0;
+    }
     actor.Act(env, mean.data());
     env.Step(mean.data(), commands.data(), nullptr, nullptr);
     for (int k = 0; k < count; ++k)
-      if (at[k] < s.begin(k0 + k + 1))
+      if (at[k] < s.begin(k0 + k + 1)) {
         std::copy_n(commands.begin() + k * n, n, out.row(at[k]).begin());
+        if (trace) std::copy_n(mean.begin() + k * n, n, trace->actions.begin() + at[k] * n);
+      }
   }
   keep_states(s.end_state);
 }
@@ -383,37 +390,6 @@ Policy ParsePolicy(const std::string& bytes, const std::string& origin) {
   }
 }
 
-struct PolicyStepper::Impl {
-  BatchEnv env;
-  GatedActor actor;
-  std::vector<float> mean;
-  std::vector<double> deposited;
-  Impl(const Policy::Impl& p, const KubelkaMunk& km, const NozzleParams& nozzle,
-       const std::vector<float>& sigma)
-      : env(p.info.observation, km, nozzle, 1),
-        actor(p.kernel, env),
-        mean(static_cast<std::size_t>(km.materials())),
-        deposited(static_cast<std::size_t>(km.materials())) {
-    env.SetMeanCommand(sigma);
-  }
-};
-
-PolicyStepper::PolicyStepper(const Policy& policy, const KubelkaMunk& km,
-                             const NozzleParams& nozzle) {
-  policy.CheckCompatible(km.materials(), nozzle);
-  impl_ = std::make_unique<Impl>(*policy.impl_, km, nozzle, policy.Sigma());
-}
-PolicyStepper::PolicyStepper(PolicyStepper&&) noexcept = default;
-PolicyStepper::~PolicyStepper() = default;
-
-BatchEnv& PolicyStepper::env() { return impl_->env; }
-
-const double* PolicyStepper::Step(double* u) {
-  impl_->actor.Act(impl_->env, impl_->mean.data());
-  impl_->env.Step(impl_->mean.data(), u, impl_->deposited.data(), nullptr);
-  return impl_->deposited.data();
-}
-
 Policy LoadPolicy(const std::filesystem::path& file) {
   return ParsePolicy(ReadFile(file, kMaxPolicyBytes), file.string());
 }
@@ -427,7 +403,8 @@ std::filesystem::path DefaultPolicyPath() {
 
 Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inverse,
                           const KubelkaMunk& km, const NozzleParams& nozzle,
-                          const PolicyRunOptions& options, PolicyRunStats* stats) const {
+                          const PolicyRunOptions& options, PolicyRunStats* stats,
+                          PolicyTrace* trace) const {
   const int n = km.materials();
   CheckCompatible(n, nozzle);
   if (inverse.materials != n)
@@ -443,6 +420,10 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
                     ? options.threads
                     : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   Mixtures out(static_cast<std::size_t>(steps), n);
+  if (trace) {
+    trace->actions.assign(static_cast<std::size_t>(steps) * n, 0.0f);
+    trace->delay.assign(static_cast<std::size_t>(steps), 0);
+  }
   PolicyRunStats local;
   if (steps == 0) {
     if (stats) *stats = local;
@@ -478,7 +459,7 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
     try {
       const int k0 = group_begin(g);
       FirstPass(impl_->kernel, impl_->info.observation, km, nozzle, sigma, options.warmup, k0,
-                group_begin(g + 1) - k0, segments, out);
+                group_begin(g + 1) - k0, segments, out, trace);
     } catch (...) {
 #pragma omp critical(fusedep_policy_rollout_failure)
       failure = std::current_exception();
@@ -513,12 +494,18 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
         break;
       }
       const std::int64_t t = one.step(0);
+      if (trace)
+        trace->delay[t] = impl_->info.observation.action == ActionMode::kDelayResidual &&
+                                  impl_->info.observation.nozzle_inputs && one.gate(0) == 0.0
+                              ? 1
+                              : 0;
       // The shadow replays the first run's command (exactly: an action of zero correction
       // would not reproduce it, so it is stepped with the stored command itself).
       shadow.Advance(0, out.row(t).data());
       one_actor.Act(one, action.data());
       one.Step(action.data(), u.data(), nullptr, nullptr);
       std::copy(u.begin(), u.end(), out.row(t).begin());
+      if (trace) std::copy(action.begin(), action.end(), trace->actions.begin() + t * n);
       ++local.rerun_steps;
     }
     if (met) {

@@ -34,7 +34,6 @@
 #include "color/kubelka_munk.h"
 #include "color/mixture.h"
 #include "learn/config.h"
-#include "learn/env.h"
 #include "learn/kernel.h"
 #include "print/nozzle.h"
 
@@ -69,6 +68,14 @@ struct PolicyRunStats {
   std::int64_t unconverged = 0;     // re-runs that never met the first run (still exact)
 };
 
+// What the policy did at each step of a rollout (Policy::Commands).
+struct PolicyTrace {
+  // The network's deterministic action (T x N): zero where delay_residual's gate was closed.
+  std::vector<float> actions;
+  // 1 where the command was exactly the delay rule's (delay_residual's gate closed), else 0.
+  std::vector<unsigned char> delay;
+};
+
 class Policy {
  public:
   Policy(PolicyInfo info, std::vector<TensorData> actor);
@@ -84,10 +91,12 @@ class Policy {
   void CheckCompatible(int materials, const NozzleParams& nozzle) const;
 
   // The command sequence (T x N, path order) for path-ordered targets (T x 3 CIELAB, the
-  // gamut-mapped target) and their inverse mixtures (T x N). Deterministic.
+  // gamut-mapped target) and their inverse mixtures (T x N). Deterministic. With `trace`, also
+  // what the policy did at each step (PolicyTrace).
   Mixtures Commands(std::span<const float> target_lab, const Mixtures& inverse,
                     const KubelkaMunk& km, const NozzleParams& nozzle,
-                    const PolicyRunOptions& options = {}, PolicyRunStats* stats = nullptr) const;
+                    const PolicyRunOptions& options = {}, PolicyRunStats* stats = nullptr,
+                    PolicyTrace* trace = nullptr) const;
 
   // Deterministic action means for a batch of observations (BatchEnv layout).
   void Act(const float* window, const float* extra, int batch, float* mean, int threads = 1) const;
@@ -102,27 +111,6 @@ class Policy {
 
   // The actor's parameters (names and shapes as NetShapes gives them).
   const std::vector<TensorData>& tensors() const;
-
- private:
-  friend class PolicyStepper;
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
-};
-
-// The policy driven one step at a time in a one-slot environment, from any nozzle state: the
-// commands Commands gives (the same arithmetic: mean command, gate), for planners that restart
-// it from states of their own (learn/shield.h). The policy must outlive it.
-class PolicyStepper {
- public:
-  PolicyStepper(const Policy& policy, const KubelkaMunk& km, const NozzleParams& nozzle);
-  PolicyStepper(PolicyStepper&&) noexcept;
-  ~PolicyStepper();
-
-  // The environment: Start it on a sequence (from a state), then Step.
-  BatchEnv& env();
-  // The policy's command in the current state into u (materials values), then the step; returns
-  // the deposited chamber (valid until the next step or start).
-  const double* Step(double* u);
 
  private:
   struct Impl;

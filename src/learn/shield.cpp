@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <exception>
+#include <thread>
 #include <vector>
 
 #include "color/color_space.h"
@@ -61,12 +63,13 @@ StructureWeights MakeStructureWeights(const Job& job) {
     const color::Vec3<double> rgb = DisplaySrgb({lab[0], lab[1], lab[2]});
     std::copy(rgb.begin(), rgb.end(), out.target.begin() + t * 3);
   }
+  double gauss[2 * kHalf + 1];
+  for (int d = -kHalf; d <= kHalf; ++d) gauss[d + kHalf] = std::exp(-d * d / (2 * kSigma * kSigma));
   for (std::int64_t t = 0; t < steps; ++t) {
     double wsum = 0.0, mean[3] = {}, second[3] = {};
-    for (std::int64_t k = std::max<std::int64_t>(0, t - kHalf);
-         k <= std::min(steps - 1, t + kHalf); ++k) {
-      const double d = static_cast<double>(k - t);
-      const double g = std::exp(-d * d / (2.0 * kSigma * kSigma));
+    for (std::int64_t k = std::max<std::int64_t>(0, t - kHalf); k <= std::min(steps - 1, t + kHalf);
+         ++k) {
+      const double g = gauss[k - t + kHalf];
       wsum += g;
       for (int c = 0; c < 3; ++c) {
         const double x = out.target[static_cast<std::size_t>(k * 3 + c)];
@@ -130,99 +133,161 @@ void CopyState(const BatchEnv& env, std::vector<double>& into) {
   into.assign(s.begin(), s.end());
 }
 
-// The policy as a proposal (ShieldPolicy).
+// The policy's own trajectory, shared by the proposals of every thread: its state at each
+// chunk's start (the shield's layout: chamber, then the nozzle's n pending commands) and its
+// trace.
+struct PolicyTrajectory {
+  const Mixtures& learned;
+  const PolicyTrace& trace;
+  std::int64_t chunk;
+  int state_size;
+  std::vector<double> starts;
+};
+
+// The policy as a proposal (ShieldPolicy): on the policy's own trajectory, its plan; from any
+// other state, its actions of the first run at the same steps applied to the delay rule's command
+// for the state reached (the delay_residual action corrects delay's command by a factor).
 class PolicyProposal : public Proposal {
  public:
-  PolicyProposal(const Job& job, const Policy& policy, const Mixtures& learned,
-                 std::int64_t chunk)
-      : learned_(learned),
-        chunk_(chunk),
+  PolicyProposal(const Job& job, const Policy& policy, const PolicyTrajectory& own)
+      : own_(own),
         seq_(SequenceOf(job)),
-        stepper_(policy, *job.km, job.nozzle),
-        shadow_(policy.info().observation, *job.km, job.nozzle, 1) {
-    const ObservationSpec& spec = policy.info().observation;
-    const bool gated = spec.action == ActionMode::kDelayResidual && spec.nozzle_inputs;
-    // The policy's own trajectory: its state at every chunk's start, and where its gate was
-    // closed (its command then is exactly the delay rule's).
-    // A policy with nozzle inputs keeps room for its largest delay in its state; the shield's
-    // states hold the nozzle's own (chamber, then n pending commands): the same values, and
-    // those the policy's environment never reads past.
-    const std::int64_t steps = seq_.length;
-    state_size_ = (1 + job.nozzle.delay) * job.materials();
-    padded_.assign(static_cast<std::size_t>(shadow_.state_size()), 0.0);
-    own_.resize(static_cast<std::size_t>((steps + chunk - 1) / chunk) * state_size_);
-    closed_.assign(static_cast<std::size_t>(steps), 0);
-    shadow_.Start(0, seq_, 0, steps);
-    for (std::int64_t t = 0; t < steps; ++t) {
-      if (t % chunk == 0) {
-        const auto s = shadow_.state(0);
-        std::copy_n(s.begin(), state_size_, own_.begin() + (t / chunk) * state_size_);
-      }
-      closed_[static_cast<std::size_t>(t)] = gated && shadow_.gate(0) == 0.0 ? 1 : 0;
-      shadow_.Advance(0, learned_.row(static_cast<std::size_t>(t)).data());
-    }
-    gated_ = gated;
+        rerun_(policy.info().observation, *job.km, job.nozzle, 1),
+        shadow_(PlainSpec(job.materials(), job.nozzle.delay), *job.km, job.nozzle, 1) {
+    rerun_.SetMeanCommand(policy.Sigma());
+    // A policy with nozzle inputs keeps room for its largest delay in its state; the values past
+    // the nozzle's own n pending commands are never read.
+    padded_.assign(static_cast<std::size_t>(rerun_.state_size()), 0.0);
   }
 
   void Start(std::int64_t t, std::int64_t end, std::span<const double> state) override {
-    if (t % chunk_ != 0 || static_cast<int>(state.size()) != state_size_)
+    if (t % own_.chunk != 0 || static_cast<int>(state.size()) != own_.state_size)
       throw Error("policy proposal: restarted off a chunk boundary or with a foreign state");
     t_ = t;
-    const double* own = own_.data() + (t / chunk_) * state_size_;
+    const double* own = own_.starts.data() + (t / own_.chunk) * own_.state_size;
     replay_ = std::memcmp(state.data(), own, sizeof(double) * state.size()) == 0;
     if (replay_) return;
     std::copy(state.begin(), state.end(), padded_.begin());
-    stepper_.env().Start(0, seq_, t, end, padded_.data());
-    std::copy_n(own, state_size_, padded_.begin());
-    shadow_.Start(0, seq_, t, end, padded_.data());
+    rerun_.Start(0, seq_, t, end, padded_.data());
+    shadow_.Start(0, seq_, t, end, own);
   }
 
   bool Next(double* u) override {
     const std::int64_t t = t_++;
     const auto row = static_cast<std::size_t>(t);
-    if (!replay_ && std::memcmp(stepper_.env().state(0).data(), shadow_.state(0).data(),
-                                sizeof(double) * state_size_) == 0)
+    const int n = own_.learned.materials;
+    if (!replay_ && std::memcmp(rerun_.state(0).data(), shadow_.state(0).data(),
+                                sizeof(double) * own_.state_size) == 0)
       replay_ = true;  // met its own trajectory: the rest is the first run's
-    const int n = learned_.materials;
     if (replay_) {
-      std::copy_n(learned_.row(row).begin(), n, u);
-      return closed_[row] != 0;
+      std::copy_n(own_.learned.row(row).begin(), n, u);
+      return own_.trace.delay[row] != 0;
     }
-    const bool closed = gated_ && stepper_.env().gate(0) == 0.0;
-    stepper_.Step(u);
-    shadow_.Advance(0, learned_.row(row).data());
-    ++rerun_steps_;
-    return closed;
+    const bool delay = rerun_.spec().action == ActionMode::kDelayResidual &&
+                       rerun_.spec().nozzle_inputs && rerun_.gate(0) == 0.0;
+    rerun_.Step(own_.trace.actions.data() + row * n, u, nullptr, nullptr);
+    shadow_.Advance(0, own_.learned.row(row).data());
+    return delay;
   }
 
-  std::int64_t rerun_steps() const { return rerun_steps_; }
-
  private:
-  const Mixtures& learned_;
-  std::int64_t chunk_;
+  const PolicyTrajectory& own_;
   Sequence seq_;
-  PolicyStepper stepper_;
-  BatchEnv shadow_;  // the policy's own trajectory, replayed
-  int state_size_ = 0;
-  bool gated_ = false;
-  std::vector<double> own_;  // the policy's state at each chunk's start (shield layout)
+  BatchEnv rerun_;   // the corrections applied from a state of the shield's
+  BatchEnv shadow_;  // the policy's own trajectory, replayed (mixing only)
   std::vector<double> padded_;
-  std::vector<unsigned char> closed_;
   std::int64_t t_ = 0;
   bool replay_ = true;
-  std::int64_t rerun_steps_ = 0;
 };
 
-}  // namespace
+enum class Decision : unsigned char { kIdentical, kKept, kReplaced };
 
-Mixtures Shield(const Job& job, Proposal& proposal, const ShieldOptions& options,
-                ShieldStats* stats) {
-  Validate(job);
+// Shields one chunk at a time with one proposal and its own environments.
+class ChunkRunner {
+ public:
+  ChunkRunner(const Job& job, const Scorer& score, Proposal& proposal, std::int64_t chunk,
+              std::int64_t lookahead)
+      : job_(job),
+        score_(score),
+        proposal_(proposal),
+        seq_(SequenceOf(job)),
+        cand_(PlainSpec(job.materials(), job.nozzle.delay), *job.km, job.nozzle, 1),
+        base_(PlainSpec(job.materials(), job.nozzle.delay), *job.km, job.nozzle, 1),
+        chunk_(chunk),
+        lookahead_(lookahead),
+        cand_u_(static_cast<std::size_t>(chunk) * job.materials()),
+        base_u_(static_cast<std::size_t>(chunk) * job.materials()) {}
+
+  // Chunk k from `state` (left at the chunk's end state); its commands go into `out` when it is
+  // not null.
+  Decision Run(std::int64_t k, std::vector<double>& state, Mixtures* out) {
+    const int n = job_.materials();
+    const std::int64_t steps = job_.steps();
+    const std::int64_t a = k * chunk_, b = std::min(steps, a + chunk_);
+    const std::int64_t e = std::min(steps, b + lookahead_);
+    auto commit = [&](const std::vector<double>& u, const std::vector<double>& end_state) {
+      if (out) std::copy_n(u.begin(), (b - a) * n, out->w.begin() + a * n);
+      state = end_state;
+    };
+    proposal_.Start(a, b, state);
+    cand_.Start(0, seq_, a, e, state.data());
+    bool same = true;
+    Cost proposed;
+    for (std::int64_t t = a; t < b; ++t) {
+      double* u = cand_u_.data() + (t - a) * n;
+      same = proposal_.Next(u) && same;
+      score_.Add(proposed, t, cand_.Advance(0, u));
+    }
+    CopyState(cand_, cand_end_);
+    if (same) {  // the delay rule's own commands: nothing to compare
+      commit(cand_u_, cand_end_);
+      return Decision::kIdentical;
+    }
+    score_.RunDelay(cand_, e, proposed);
+    base_.Start(0, seq_, a, e, state.data());
+    Cost rule;
+    for (std::int64_t t = a; t < b; ++t) {
+      double* u = base_u_.data() + (t - a) * n;
+      base_.DelayCommand(0, u);
+      score_.Add(rule, t, base_.Advance(0, u));
+    }
+    CopyState(base_, base_end_);
+    score_.RunDelay(base_, e, rule);
+    if (proposed.NoWorseThan(rule)) {
+      commit(cand_u_, cand_end_);
+      return Decision::kKept;
+    }
+    commit(base_u_, base_end_);
+    return Decision::kReplaced;
+  }
+
+ private:
+  const Job& job_;
+  const Scorer& score_;
+  Proposal& proposal_;
+  Sequence seq_;
+  BatchEnv cand_, base_;
+  std::int64_t chunk_, lookahead_;
+  std::vector<double> cand_u_, base_u_, cand_end_, base_end_;
+};
+
+void CheckOptions(const ShieldOptions& options) {
   if (options.chunk < 1)
     throw Error(fmt::format("shield: chunk must be at least 1 step, got {}", options.chunk));
   if (options.lookahead < -1)
     throw Error(fmt::format("shield: lookahead must be >= 0 (or -1, automatic), got {}",
                             options.lookahead));
+  if (options.threads < 0 || options.warmup < 0)
+    throw Error(fmt::format("shield: threads and warmup must be >= 0, got {} and {}",
+                            options.threads, options.warmup));
+}
+
+}  // namespace
+
+Mixtures Shield(const Job& job, const ProposalFactory& make, const ShieldOptions& options,
+                ShieldStats* stats) {
+  Validate(job);
+  CheckOptions(options);
   const int n = job.materials();
   const std::int64_t steps = job.steps();
   const std::int64_t chunk = options.chunk;
@@ -230,76 +295,107 @@ Mixtures Shield(const Job& job, Proposal& proposal, const ShieldOptions& options
       options.lookahead >= 0 ? options.lookahead : 2 * std::int64_t{job.nozzle.delay} + 16;
   Mixtures out(static_cast<std::size_t>(steps), n);
   ShieldStats local;
-  const Sequence seq = SequenceOf(job);
-  const Scorer score{job, MakeStructureWeights(job)};
-  const ObservationSpec spec = PlainSpec(n, job.nozzle.delay);
-  BatchEnv cand(spec, *job.km, job.nozzle, 1), base(spec, *job.km, job.nozzle, 1);
-  std::vector<double> state, cand_end, base_end;
-  if (steps > 0) {
-    base.Start(0, seq, 0, steps);
-    CopyState(base, state);  // the reset state
+  const std::int64_t chunks = (steps + chunk - 1) / chunk;
+  if (chunks == 0) {
+    if (stats) *stats = local;
+    return out;
   }
-  std::vector<double> cand_u(static_cast<std::size_t>(chunk) * n);
-  std::vector<double> base_u(static_cast<std::size_t>(chunk) * n);
-  for (std::int64_t a = 0; a < steps; a += chunk) {
-    const std::int64_t b = std::min(steps, a + chunk);
-    const std::int64_t e = std::min(steps, b + lookahead);
-    ++local.chunks;
-    auto commit = [&](const std::vector<double>& u, const std::vector<double>& end_state) {
-      std::copy_n(u.begin(), (b - a) * n, out.w.begin() + a * n);
-      state = end_state;
-    };
-    proposal.Start(a, b, state);
-    cand.Start(0, seq, a, e, state.data());
-    bool same = true;
-    Cost proposed;
-    for (std::int64_t t = a; t < b; ++t) {
-      double* u = cand_u.data() + (t - a) * n;
-      same = proposal.Next(u) && same;
-      score.Add(proposed, t, cand.Advance(0, u));
+  const Scorer score{job, MakeStructureWeights(job)};
+  std::vector<double> reset;
+  {
+    BatchEnv env(PlainSpec(n, job.nozzle.delay), *job.km, job.nozzle, 1);
+    env.Start(0, SequenceOf(job), 0, steps);
+    CopyState(env, reset);
+  }
+  const auto state_size = static_cast<std::int64_t>(reset.size());
+  const int threads = options.threads > 0
+                          ? options.threads
+                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int parts = static_cast<int>(std::min<std::int64_t>(threads, chunks));
+  auto part_begin = [&](int p) { return chunks * p / parts; };
+  std::vector<Decision> decisions(static_cast<std::size_t>(chunks));
+  std::vector<double> starts(static_cast<std::size_t>(chunks * state_size));
+  std::vector<std::vector<double>> ends(static_cast<std::size_t>(parts));
+  std::exception_ptr failure;
+#pragma omp parallel for num_threads(parts) schedule(static, 1)
+  for (int p = 0; p < parts; ++p) {
+    try {
+      const std::unique_ptr<Proposal> proposal = make();
+      ChunkRunner runner(job, score, *proposal, chunk, lookahead);
+      std::vector<double> state = reset;
+      const std::int64_t k0 = part_begin(p), k1 = part_begin(p + 1);
+      for (std::int64_t k = std::max<std::int64_t>(0, k0 - options.warmup); k < k0; ++k)
+        runner.Run(k, state, nullptr);
+      for (std::int64_t k = k0; k < k1; ++k) {
+        std::copy(state.begin(), state.end(), starts.begin() + k * state_size);
+        decisions[static_cast<std::size_t>(k)] = runner.Run(k, state, &out);
+      }
+      ends[static_cast<std::size_t>(p)] = std::move(state);
+    } catch (...) {
+#pragma omp critical(fusedep_shield_failure)
+      failure = std::current_exception();
     }
-    CopyState(cand, cand_end);
-    if (same) {  // the delay rule's own commands: nothing to compare
-      ++local.kept;
-      ++local.identical;
-      commit(cand_u, cand_end);
-      continue;
+  }
+  if (failure) std::rethrow_exception(failure);
+  // Repair, in path order, from the true end state of the part before.
+  if (parts > 1) {
+    const std::unique_ptr<Proposal> proposal = make();
+    ChunkRunner runner(job, score, *proposal, chunk, lookahead);
+    std::vector<double> truth = ends[0];
+    for (int p = 1; p < parts; ++p) {
+      std::int64_t k = part_begin(p);
+      const std::int64_t k1 = part_begin(p + 1);
+      while (k < k1 && std::memcmp(truth.data(), starts.data() + k * state_size,
+                                   sizeof(double) * state_size) != 0) {
+        decisions[static_cast<std::size_t>(k)] = runner.Run(k, truth, &out);
+        ++local.rerun_chunks;
+        ++k;
+      }
+      if (k < k1) truth = ends[static_cast<std::size_t>(p)];
     }
-    score.RunDelay(cand, e, proposed);
-    base.Start(0, seq, a, e, state.data());
-    Cost rule;
-    for (std::int64_t t = a; t < b; ++t) {
-      double* u = base_u.data() + (t - a) * n;
-      base.DelayCommand(0, u);
-      score.Add(rule, t, base.Advance(0, u));
-    }
-    CopyState(base, base_end);
-    score.RunDelay(base, e, rule);
-    if (proposed.NoWorseThan(rule)) {
-      ++local.kept;
-      commit(cand_u, cand_end);
-    } else {
-      ++local.replaced;
-      commit(base_u, base_end);
-    }
+  }
+  local.chunks = chunks;
+  for (const Decision d : decisions) {
+    local.kept += d != Decision::kReplaced ? 1 : 0;
+    local.identical += d == Decision::kIdentical ? 1 : 0;
+    local.replaced += d == Decision::kReplaced ? 1 : 0;
   }
   if (stats) *stats = local;
   return out;
 }
 
 Mixtures ShieldPolicy(const Job& job, const Policy& policy, const Mixtures& learned,
-                      const ShieldOptions& options, ShieldStats* stats) {
+                      const PolicyTrace& trace, const ShieldOptions& options, ShieldStats* stats) {
   Validate(job);
-  if (learned.rows() != static_cast<std::size_t>(job.steps()) ||
-      learned.materials != job.materials())
+  CheckOptions(options);
+  const int n = job.materials();
+  const std::int64_t steps = job.steps();
+  if (learned.rows() != static_cast<std::size_t>(steps) || learned.materials != n)
     throw Error(fmt::format("shield: the policy's plan has {} x {} commands, the job {} x {}",
-                            learned.rows(), learned.materials, job.steps(), job.materials()));
-  if (options.chunk < 1)
-    throw Error(fmt::format("shield: chunk must be at least 1 step, got {}", options.chunk));
-  PolicyProposal proposal(job, policy, learned, options.chunk);
-  Mixtures out = Shield(job, proposal, options, stats);
-  if (stats) stats->rerun_steps = proposal.rerun_steps();
-  return out;
+                            learned.rows(), learned.materials, steps, n));
+  if (trace.actions.size() != learned.w.size() ||
+      trace.delay.size() != static_cast<std::size_t>(steps))
+    throw Error(fmt::format("shield: a trace of {} actions and {} steps for {} x {} commands",
+                            trace.actions.size(), trace.delay.size(), steps, n));
+  policy.CheckCompatible(n, job.nozzle);
+  PolicyTrajectory own{learned, trace, options.chunk, (1 + job.nozzle.delay) * n, {}};
+  {
+    BatchEnv env(PlainSpec(n, job.nozzle.delay), *job.km, job.nozzle, 1);
+    const Sequence seq = SequenceOf(job);
+    own.starts.resize(static_cast<std::size_t>((steps + options.chunk - 1) / options.chunk) *
+                      own.state_size);
+    if (steps > 0) env.Start(0, seq, 0, steps);
+    for (std::int64_t t = 0; t < steps; ++t) {
+      if (t % options.chunk == 0) {
+        const auto s = env.state(0);
+        std::copy(s.begin(), s.end(), own.starts.begin() + (t / options.chunk) * own.state_size);
+      }
+      env.Advance(0, learned.row(static_cast<std::size_t>(t)).data());
+    }
+  }
+  return Shield(
+      job, [&] { return std::unique_ptr<Proposal>(new PolicyProposal(job, policy, own)); }, options,
+      stats);
 }
 
 }  // namespace fusedep::learn

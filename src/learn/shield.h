@@ -22,9 +22,19 @@
 //
 // Where the proposal issues the delay rule's own command at every step of a chunk, the two
 // candidates are the same plan and nothing is simulated twice.
+//
+// In parallel, as the policy's rollout (learn/policy.h): the chunks are split into one part per
+// thread, each part shielded from a guess of its start state (the shield run over a few chunks
+// before it from the reset state); then, in path order, a part whose guess was not the state the
+// plan truly reaches is shielded again from the true state until, at a chunk's start, its state
+// equals the first run's bit for bit. A proposal is a function of the step and the state, so the
+// result is the sequential one whatever the thread count (tested).
 #pragma once
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <span>
+#include <vector>
 
 #include "color/mixture.h"
 #include "control/controller.h"
@@ -32,8 +42,10 @@
 namespace fusedep::learn {
 
 class Policy;
+struct PolicyTrace;
 
-// A plan proposed step by step from any nozzle state (BatchEnv's state layout).
+// A plan proposed step by step from any nozzle state (BatchEnv's state layout). Its commands
+// must depend only on the step and the state it is started from.
 class Proposal {
  public:
   virtual ~Proposal() = default;
@@ -44,27 +56,36 @@ class Proposal {
   virtual bool Next(double* u) = 0;
 };
 
+// Makes one proposal per thread.
+using ProposalFactory = std::function<std::unique_ptr<Proposal>()>;
+
 struct ShieldOptions {
-  std::int64_t chunk = 32;      // steps per decision, >= 1
+  std::int64_t chunk = 64;      // steps per decision, >= 1 (LearnedOptions::chunk)
   std::int64_t lookahead = -1;  // steps of delay after a chunk; -1: 2 n + 16
+  int threads = 1;              // 0: all cores; the plan does not depend on it
+  std::int64_t warmup = 4;      // chunks shielded from the reset state to guess a part's start
 };
 
 struct ShieldStats {
   std::int64_t chunks = 0;
-  std::int64_t kept = 0;       // chunks of the proposal's (identical ones included)
-  std::int64_t identical = 0;  // chunks where the proposal issued delay's commands throughout
-  std::int64_t replaced = 0;   // chunks replaced by delay's
-  std::int64_t rerun_steps = 0;  // policy steps re-run from a state its own plan did not reach
+  std::int64_t kept = 0;          // chunks of the proposal's (identical ones included)
+  std::int64_t identical = 0;     // chunks where the proposal issued delay's commands throughout
+  std::int64_t replaced = 0;      // chunks replaced by delay's
+  std::int64_t rerun_chunks = 0;  // chunks shielded again from the true state (parallel runs)
 };
 
-// The shielded plan (T x N) of `job` for `proposal`. Throws Error for invalid options.
-Mixtures Shield(const Job& job, Proposal& proposal, const ShieldOptions& options = {},
+// The shielded plan (T x N) of `job` for the proposals `make` gives. Throws Error for invalid
+// options.
+Mixtures Shield(const Job& job, const ProposalFactory& make, const ShieldOptions& options = {},
                 ShieldStats* stats = nullptr);
 
-// The policy's own plan `learned` (Policy::Commands for the job), shielded: the proposal replays
-// `learned` while the shielded plan is on the policy's trajectory and runs the policy itself
-// (PolicyStepper) from any other state, until it meets its trajectory again.
+// The policy's own plan `learned` and its trace (Policy::Commands for the job), shielded. On
+// the policy's trajectory the proposal is the policy's plan; from any other state (after a chunk
+// of delay's) it is the policy's actions of those steps applied to the delay rule's command for
+// the state reached (delay_residual corrects delay's command by a factor; the network is not run
+// again), until the plan meets the policy's trajectory again.
 Mixtures ShieldPolicy(const Job& job, const Policy& policy, const Mixtures& learned,
-                      const ShieldOptions& options = {}, ShieldStats* stats = nullptr);
+                      const PolicyTrace& trace, const ShieldOptions& options = {},
+                      ShieldStats* stats = nullptr);
 
 }  // namespace fusedep::learn
