@@ -34,15 +34,22 @@ Sequence SequenceOf(const Job& job) {
   return {job.target_lab.data(), job.inverse.w.data(), job.steps()};
 }
 
-// SSIM's sensitivity to an error at each step, per sRGB channel c (eval/metrics.h computes SSIM
-// on sRGB in [0, 1]): 1 / (2 mu_c^2 + C1) + 1 / (2 s_c^2 + C2), mu_c and s_c^2 the local mean and
-// variance of the target along the path (SSIM's Gaussian window, sigma 1.5 over 11 steps), C1 and
-// C2 SSIM's constants. For small errors these are the weights of a squared error in SSIM's
-// luminance and structure terms: an error where the image is flat or dark costs SSIM more than
-// the same error on a bright edge.
+// SSIM along the path, to first order. eval/metrics.h computes SSIM per sRGB channel in [0, 1];
+// for a small error d (print minus target) the loss 1 - SSIM of a window is about
+//   m^2 / (2 mu^2 + C1) + v / (2 s^2 + C2),
+// m and v the window's mean and variance of d (luminance and structure terms), mu and s^2 the
+// target's local mean and variance, C1 and C2 SSIM's constants. Here the windows are SSIM's
+// Gaussian (sigma 1.5, 11 taps) along the path: a bias on a flat or dark stretch costs more than
+// the same error on a bright edge, and an error that changes within a window costs the
+// structure term.
+constexpr int kHalf = 5;
+
 struct StructureWeights {
-  std::vector<double> target;  // T x 3 sRGB
-  std::vector<double> weight;  // T x 3
+  std::vector<double> target;     // T x 3 sRGB
+  std::vector<double> luminance;  // T x 3: 1 / (2 mu^2 + C1)
+  std::vector<double> structure;  // T x 3: 1 / (2 s^2 + C2)
+  std::vector<double> norm;       // T: 1 / the window's weight inside the path
+  double gauss[2 * kHalf + 1] = {};
 };
 
 color::Vec3<double> DisplaySrgb(const color::Vec3<double>& lab) {
@@ -52,24 +59,26 @@ color::Vec3<double> DisplaySrgb(const color::Vec3<double>& lab) {
 }
 
 StructureWeights MakeStructureWeights(const Job& job) {
-  constexpr int kHalf = 5;
   constexpr double kSigma = 1.5, kC1 = 0.01 * 0.01, kC2 = 0.03 * 0.03;
   const std::int64_t steps = job.steps();
   StructureWeights out;
-  out.target.resize(static_cast<std::size_t>(steps) * 3);
-  out.weight.resize(static_cast<std::size_t>(steps) * 3);
+  const auto cells = static_cast<std::size_t>(steps) * 3;
+  out.target.resize(cells);
+  out.luminance.resize(cells);
+  out.structure.resize(cells);
+  out.norm.resize(static_cast<std::size_t>(steps));
   for (std::int64_t t = 0; t < steps; ++t) {
     const float* lab = job.target_lab.data() + t * 3;
     const color::Vec3<double> rgb = DisplaySrgb({lab[0], lab[1], lab[2]});
     std::copy(rgb.begin(), rgb.end(), out.target.begin() + t * 3);
   }
-  double gauss[2 * kHalf + 1];
-  for (int d = -kHalf; d <= kHalf; ++d) gauss[d + kHalf] = std::exp(-d * d / (2 * kSigma * kSigma));
+  for (int d = -kHalf; d <= kHalf; ++d)
+    out.gauss[d + kHalf] = std::exp(-d * d / (2 * kSigma * kSigma));
   for (std::int64_t t = 0; t < steps; ++t) {
     double wsum = 0.0, mean[3] = {}, second[3] = {};
     for (std::int64_t k = std::max<std::int64_t>(0, t - kHalf); k <= std::min(steps - 1, t + kHalf);
          ++k) {
-      const double g = gauss[k - t + kHalf];
+      const double g = out.gauss[k - t + kHalf];
       wsum += g;
       for (int c = 0; c < 3; ++c) {
         const double x = out.target[static_cast<std::size_t>(k * 3 + c)];
@@ -77,45 +86,80 @@ StructureWeights MakeStructureWeights(const Job& job) {
         second[c] += g * x * x;
       }
     }
+    out.norm[static_cast<std::size_t>(t)] = 1.0 / wsum;
     for (int c = 0; c < 3; ++c) {
       const double mu = mean[c] / wsum;
       const double variance = std::max(0.0, second[c] / wsum - mu * mu);
-      out.weight[static_cast<std::size_t>(t * 3 + c)] =
-          1.0 / (2.0 * mu * mu + kC1) + 1.0 / (2.0 * variance + kC2);
+      const auto i = static_cast<std::size_t>(t * 3 + c);
+      out.luminance[i] = 1.0 / (2.0 * mu * mu + kC1);
+      out.structure[i] = 1.0 / (2.0 * variance + kC2);
     }
   }
   return out;
 }
 
-// A candidate's colour error, summed three ways.
+// A candidate's colour error over steps [begin, begin + errors / 3), summed three ways.
 struct Cost {
-  double sum = 0.0;         // sum w e (mean DeltaE76)
-  double squared = 0.0;     // sum w e^2 (PSNR)
-  double structural = 0.0;  // sum w (SSIM-weighted squared sRGB error)
+  std::int64_t begin = 0;
+  double sum = 0.0;            // sum w e (mean DeltaE76)
+  double squared = 0.0;        // sum w e^2
+  double rgb = 0.0;            // sum w |sRGB error|^2 (PSNR's squared error)
+  double sensitive = 0.0;      // the same, each channel weighted by both SSIM terms' weights
+  double structural = 0.0;     // the first-order SSIM loss along the path (Scorer::Finish)
+  std::vector<double> errors;  // the signed sRGB error of each step, times w
+  void Reset(std::int64_t at) {
+    begin = at;
+    sum = squared = rgb = sensitive = structural = 0.0;
+    errors.clear();
+  }
   bool NoWorseThan(const Cost& o) const {
-    return sum <= o.sum && squared <= o.squared && structural <= o.structural;
+    return sum <= o.sum && squared <= o.squared && rgb <= o.rgb && sensitive <= o.sensitive &&
+           structural <= o.structural;
   }
 };
 
 struct Scorer {
   const Job& job;
-  StructureWeights structure;
+  StructureWeights ssim;
   void Add(Cost& cost, std::int64_t t, const double* deposit) const {
     const auto i = static_cast<std::size_t>(t);
     const double w = job.weight[i];
-    if (w == 0.0) return;
     const color::Vec3<double> lab = job.km->Lab(deposit);
     const float* target = job.target_lab.data() + t * 3;
     const double e = color::DeltaE76(lab, color::Vec3<double>{target[0], target[1], target[2]});
     cost.sum += w * e;
     cost.squared += w * e * e;
     const color::Vec3<double> rgb = DisplaySrgb(lab);
-    double s = 0.0;
     for (int c = 0; c < 3; ++c) {
-      const double d = rgb[c] - structure.target[i * 3 + c];
-      s += d * d * structure.weight[i * 3 + c];
+      const double d = rgb[c] - ssim.target[i * 3 + c];
+      cost.rgb += w * d * d;
+      cost.sensitive += w * d * d * (ssim.luminance[i * 3 + c] + ssim.structure[i * 3 + c]);
+      cost.errors.push_back(w * d);
     }
-    cost.structural += w * s;
+  }
+  // The structural sum of `cost`'s errors, every step outside them counted as no error (the
+  // same for both candidates of a chunk).
+  void Finish(Cost& cost) const {
+    const auto count = static_cast<std::int64_t>(cost.errors.size() / 3);
+    double total = 0.0;
+    for (std::int64_t j = 0; j < count; ++j) {
+      const auto i = static_cast<std::size_t>(cost.begin + j);
+      for (int c = 0; c < 3; ++c) {
+        double m = 0.0, q = 0.0;
+        for (std::int64_t k = std::max<std::int64_t>(0, j - kHalf);
+             k <= std::min(count - 1, j + kHalf); ++k) {
+          const double g = ssim.gauss[k - j + kHalf];
+          const double d = cost.errors[static_cast<std::size_t>(k * 3 + c)];
+          m += g * d;
+          q += g * d * d;
+        }
+        m *= ssim.norm[i];
+        q *= ssim.norm[i];
+        total += m * m * ssim.luminance[i * 3 + c] +
+                 std::max(0.0, q - m * m) * ssim.structure[i * 3 + c];
+      }
+    }
+    cost.structural = total;
   }
   // Steps `env` with the delay rule's commands up to `end`, adding the errors.
   void RunDelay(BatchEnv& env, std::int64_t end, Cost& cost) const {
@@ -232,7 +276,8 @@ class ChunkRunner {
     proposal_.Start(a, b, state);
     cand_.Start(0, seq_, a, e, state.data());
     bool same = true;
-    Cost proposed;
+    Cost& proposed = proposed_;
+    proposed.Reset(a);
     for (std::int64_t t = a; t < b; ++t) {
       double* u = cand_u_.data() + (t - a) * n;
       same = proposal_.Next(u) && same;
@@ -244,8 +289,10 @@ class ChunkRunner {
       return Decision::kIdentical;
     }
     score_.RunDelay(cand_, e, proposed);
+    score_.Finish(proposed);
     base_.Start(0, seq_, a, e, state.data());
-    Cost rule;
+    Cost& rule = rule_;
+    rule.Reset(a);
     for (std::int64_t t = a; t < b; ++t) {
       double* u = base_u_.data() + (t - a) * n;
       base_.DelayCommand(0, u);
@@ -253,6 +300,7 @@ class ChunkRunner {
     }
     CopyState(base_, base_end_);
     score_.RunDelay(base_, e, rule);
+    score_.Finish(rule);
     if (proposed.NoWorseThan(rule)) {
       commit(cand_u_, cand_end_);
       return Decision::kKept;
@@ -269,6 +317,7 @@ class ChunkRunner {
   BatchEnv cand_, base_;
   std::int64_t chunk_, lookahead_;
   std::vector<double> cand_u_, base_u_, cand_end_, base_end_;
+  Cost proposed_, rule_;
 };
 
 void CheckOptions(const ShieldOptions& options) {
