@@ -87,10 +87,7 @@ Sums Score(const KubelkaMunk& km, const Job& job, const Mixtures& u) {
 }
 
 NozzleParams Nozzle(double xi, int delay) {
-  NozzleParams nozzle;
-  nozzle.xi = xi;
-  nozzle.delay = delay;
-  return nozzle;
+  return {.xi = xi, .delay = delay, .default_mixture = {}};
 }
 
 TEST_F(Shield, FallsBackToTheDelayControllersPlan) {
@@ -122,7 +119,7 @@ TEST_F(Shield, FallsBackToTheDelayControllersPlan) {
 TEST_F(Shield, CommitsThePolicysOrDelaysChunkFromTheTrueState) {
   const Policy policy = LoadPolicy(DefaultPolicyPath());
   const NozzleParams nozzle = Nozzle(0.6, 5);
-  const auto mapped = testing::MapJob(*gamut_, *km_, ProceduralImage(7100009, 48, 32), nozzle);
+  const auto mapped = testing::MapJob(*gamut_, *km_, ProceduralImage(7100010, 48, 32), nozzle);
   const Job& job = mapped->job;
   PolicyTrace trace;
   const Mixtures learned =
