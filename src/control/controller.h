@@ -87,17 +87,15 @@ struct DelayOptions {
 struct LearnedOptions {
   // JSON "shield": on by default; off gives the network's plan as it is (for research).
   bool shield = true;
-  // JSON "chunk": steps per decision (>= 1). 64 measured against 16 and 32 on data/eval at 256
-  // px (docs/learning.md): 0.1-0.2 dB less PSNR than 32, at least as good as delay as often,
-  // and the shield takes 60 % of 32's time.
-  std::int64_t chunk = 64;
+  // JSON "chunk": steps per decision (>= 1); docs/learning.md compares 16, 32 and 64.
+  std::int64_t chunk = 32;
   // JSON "lookahead": steps of delay after a chunk by which both candidates are judged (>= 0);
   // -1: 2 n + 16 for a nozzle of n steps' delay.
   std::int64_t lookahead = -1;
 };
 
 // Every planner's options, one tree. JSON: {"threads": 0, "policy": "", "learned": {"shield":
-// true, "chunk": 64, "lookahead": -1}, "delay": {"feedback": 1}, "optimal": {...}}; every key is
+// true, "chunk": 32, "lookahead": -1}, "delay": {"feedback": 1}, "optimal": {...}}; every key is
 // optional and takes the default shown ("optimal": the keys of OptimalOptions,
 // control/optimal_options.h).
 struct ControllerOptions {

@@ -112,6 +112,10 @@ struct Cost {
     sum = squared = rgb = sensitive = structural = 0.0;
     errors.clear();
   }
+  // The sums that grow step by step (all but the structural one).
+  bool RunningNoWorseThan(const Cost& o) const {
+    return sum <= o.sum && squared <= o.squared && rgb <= o.rgb && sensitive <= o.sensitive;
+  }
   bool NoWorseThan(const Cost& o) const {
     return sum <= o.sum && squared <= o.squared && rgb <= o.rgb && sensitive <= o.sensitive &&
            structural <= o.structural;
@@ -161,14 +165,17 @@ struct Scorer {
     }
     cost.structural = total;
   }
-  // Steps `env` with the delay rule's commands up to `end`, adding the errors.
-  void RunDelay(BatchEnv& env, std::int64_t end, Cost& cost) const {
+  // Steps `env` with the delay rule's commands up to `end`, adding the errors. With `bound`,
+  // stops and returns false as soon as a running sum exceeds the bound's.
+  bool RunDelay(BatchEnv& env, std::int64_t end, Cost& cost, const Cost* bound = nullptr) const {
     double u[kMaxMaterials];
     while (env.step(0) < end) {
       const std::int64_t t = env.step(0);
       env.DelayCommand(0, u);
       Add(cost, t, env.Advance(0, u));
+      if (bound && !cost.RunningNoWorseThan(*bound)) return false;
     }
+    return true;
   }
 };
 
@@ -288,8 +295,8 @@ class ChunkRunner {
       commit(cand_u_, cand_end_);
       return Decision::kIdentical;
     }
-    score_.RunDelay(cand_, e, proposed);
-    score_.Finish(proposed);
+    // Delay's candidate, then the proposal's continuation, given up as soon as one of its running
+    // sums (each only grows) exceeds delay's.
     base_.Start(0, seq_, a, e, state.data());
     Cost& rule = rule_;
     rule.Reset(a);
@@ -300,10 +307,13 @@ class ChunkRunner {
     }
     CopyState(base_, base_end_);
     score_.RunDelay(base_, e, rule);
-    score_.Finish(rule);
-    if (proposed.NoWorseThan(rule)) {
-      commit(cand_u_, cand_end_);
-      return Decision::kKept;
+    if (proposed.RunningNoWorseThan(rule) && score_.RunDelay(cand_, e, proposed, &rule)) {
+      score_.Finish(proposed);
+      score_.Finish(rule);
+      if (proposed.NoWorseThan(rule)) {
+        commit(cand_u_, cand_end_);
+        return Decision::kKept;
+      }
     }
     commit(base_u_, base_end_);
     return Decision::kReplaced;

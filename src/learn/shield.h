@@ -60,7 +60,7 @@ class Proposal {
 using ProposalFactory = std::function<std::unique_ptr<Proposal>()>;
 
 struct ShieldOptions {
-  std::int64_t chunk = 64;      // steps per decision, >= 1 (LearnedOptions::chunk)
+  std::int64_t chunk = 32;      // steps per decision, >= 1 (LearnedOptions::chunk)
   std::int64_t lookahead = -1;  // steps of delay after a chunk; -1: 2 n + 16
   int threads = 1;              // 0: all cores; the plan does not depend on it
   std::int64_t warmup = 4;      // chunks shielded from the reset state to guess a part's start
