@@ -58,7 +58,7 @@ color::Vec3<double> DisplaySrgb(const color::Vec3<double>& lab) {
   return rgb;
 }
 
-StructureWeights MakeStructureWeights(const Job& job) {
+StructureWeights MakeStructureWeights(const Job& job, int threads) {
   constexpr double kSigma = 1.5, kC1 = 0.01 * 0.01, kC2 = 0.03 * 0.03;
   const std::int64_t steps = job.steps();
   StructureWeights out;
@@ -67,6 +67,7 @@ StructureWeights MakeStructureWeights(const Job& job) {
   out.luminance.resize(cells);
   out.structure.resize(cells);
   out.norm.resize(static_cast<std::size_t>(steps));
+#pragma omp parallel for num_threads(threads) schedule(static)
   for (std::int64_t t = 0; t < steps; ++t) {
     const float* lab = job.target_lab.data() + t * 3;
     const color::Vec3<double> rgb = DisplaySrgb({lab[0], lab[1], lab[2]});
@@ -74,6 +75,7 @@ StructureWeights MakeStructureWeights(const Job& job) {
   }
   for (int d = -kHalf; d <= kHalf; ++d)
     out.gauss[d + kHalf] = std::exp(-d * d / (2 * kSigma * kSigma));
+#pragma omp parallel for num_threads(threads) schedule(static)
   for (std::int64_t t = 0; t < steps; ++t) {
     double wsum = 0.0, mean[3] = {}, second[3] = {};
     for (std::int64_t k = std::max<std::int64_t>(0, t - kHalf); k <= std::min(steps - 1, t + kHalf);
@@ -359,7 +361,10 @@ Mixtures Shield(const Job& job, const ProposalFactory& make, const ShieldOptions
     if (stats) *stats = local;
     return out;
   }
-  const Scorer score{job, MakeStructureWeights(job)};
+  const int threads = options.threads > 0
+                          ? options.threads
+                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const Scorer score{job, MakeStructureWeights(job, threads)};
   std::vector<double> reset;
   {
     BatchEnv env(PlainSpec(n, job.nozzle.delay), *job.km, job.nozzle, 1);
@@ -367,9 +372,6 @@ Mixtures Shield(const Job& job, const ProposalFactory& make, const ShieldOptions
     CopyState(env, reset);
   }
   const auto state_size = static_cast<std::int64_t>(reset.size());
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   const int parts = static_cast<int>(std::min<std::int64_t>(threads, chunks));
   auto part_begin = [&](int p) { return chunks * p / parts; };
   std::vector<Decision> decisions(static_cast<std::size_t>(chunks));
