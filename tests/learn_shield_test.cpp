@@ -72,7 +72,7 @@ struct Sums {
 };
 
 // The plan's colour errors through the printer's model (print/nozzle.h), not the shield's
-// environment.
+// environment, each step's weighted by the job's weight.
 Sums Score(const KubelkaMunk& km, const Job& job, const Mixtures& u) {
   const Mixtures m = NozzleForward(job.nozzle, u);
   Sums s;
@@ -80,8 +80,8 @@ Sums Score(const KubelkaMunk& km, const Job& job, const Mixtures& u) {
     const double e = color::DeltaE76(
         km.Lab(m.row(t).data()),
         {job.target_lab[t * 3], job.target_lab[t * 3 + 1], job.target_lab[t * 3 + 2]});
-    s.sum += e;
-    s.squared += e * e;
+    s.sum += job.weight[t] * e;
+    s.squared += job.weight[t] * e * e;
   }
   return s;
 }
@@ -198,6 +198,32 @@ TEST_F(Shield, ShippedPolicyShieldedIsNoWorseThanDelay) {
     }
   // The shield does not just return delay's plan: the policy improves most prints.
   EXPECT_GE(better, compared / 2);
+}
+
+// A job with steps that do not count (travel, hidden faces): planned on the job with those steps
+// filled from the next visible one (as the learned planner does), the shield's fallback is the
+// delay controller's plan of the weighted job, and the shielded policy is no worse than it on the
+// weighted sums.
+TEST_F(Shield, OnAWeightedJobItsDelayIsTheDelayControllers) {
+  const Policy policy = LoadPolicy(DefaultPolicyPath());
+  const NozzleParams nozzle = Nozzle(0.6, 5);
+  const auto mapped = testing::MapJob(*gamut_, *km_, ProceduralImage(7100011, 48, 32), nozzle);
+  Job job = mapped->job;
+  for (std::int64_t t = 0; t < job.steps(); ++t)
+    job.weight[static_cast<std::size_t>(t)] = t % 40 < 12 ? 0.0f : t % 40 < 30 ? 1.0f : 0.5f;
+  Job filled;
+  ASSERT_TRUE(FillUncountedSteps(job, filled));
+  const Mixtures rule = MakeController("delay")->Plan(job);
+  const Mixtures fallback = learn::Shield(filled, Rule(filled, false));
+  ASSERT_EQ(fallback.w.size(), rule.w.size());
+  for (std::size_t i = 0; i < rule.w.size(); ++i) ASSERT_NEAR(fallback.w[i], rule.w[i], 1e-9) << i;
+  PolicyTrace trace;
+  const Mixtures learned =
+      policy.Commands(filled.target_lab, filled.inverse, *km_, nozzle, {}, nullptr, &trace);
+  const Sums shielded = Score(*km_, job, ShieldPolicy(filled, policy, learned, trace));
+  const Sums delay = Score(*km_, job, rule);
+  EXPECT_LE(shielded.sum, delay.sum * (1 + 1e-6));
+  EXPECT_LE(shielded.squared, delay.squared * (1 + 1e-6));
 }
 
 TEST_F(Shield, RejectsBadOptionsAndMismatchedPlans) {

@@ -2,11 +2,13 @@
 // registers itself with the planner registry when the learning layer is linked in (the fusedep
 // program links the whole layer, so this file's registration is never dropped).
 //
-// The policy sees the targets ahead and the nozzle state, not the job's weights: it plans every
-// step as if it counted (a policy trained with weights would need them in its state). Its plan
-// then goes through the shield (learn/shield.h, on unless options.learned.shield is off): chunk
-// by chunk, through the model, it is kept where it is no worse than the delay rule's and replaced
-// by delay's where it would be worse; the shield weighs each step's error by the job's weight.
+// The policy sees the targets ahead and the nozzle state, not the job's weights (a policy trained
+// with weights would need them in its state): as naive and delay do, it plans a step of weight 0
+// as the next step that counts (FillUncountedSteps), so a hidden step prepares the next visible
+// one. Its plan then goes through the shield (learn/shield.h, on unless options.learned.shield is
+// off): chunk by chunk, through the model, it is kept where it is no worse than the delay rule's
+// and replaced by delay's where it would be worse; the shield weighs each step's error by the
+// job's weight, and its delay is the delay controller's own plan of the job.
 #include <fmt/format.h>
 
 #include <cmath>
@@ -31,7 +33,9 @@ class LearnedController : public Controller {
   std::string name() const override { return "learned"; }
 
  protected:
-  Mixtures DoPlan(const Job& job, const ControllerProgressFn& progress) override {
+  Mixtures DoPlan(const Job& given, const ControllerProgressFn& progress) override {
+    Job filled;
+    const Job& job = FillUncountedSteps(given, filled) ? filled : given;
     policy_.CheckCompatible(job.materials(), job.nozzle);
     PolicyRunOptions run;
     run.threads = threads_;
