@@ -24,8 +24,6 @@ using testing::PaintData;
 using testing::Quote;
 using testing::RunFusedep;
 
-std::string ReadText(const fs::path& p) { return ReadFile(p); }
-
 class CliCalibrateNozzle : public ::testing::Test {
  protected:
   // A small plate: three pairs, lags up to 20 mm^3.
@@ -68,7 +66,7 @@ class CliCalibrateNozzle : public ::testing::Test {
 TEST_F(CliCalibrateNozzle, PlateRenderFitRoundTrip) {
   for (const char* f : {"plate.gcode", "layout.json", "preview.png"})
     EXPECT_TRUE(fs::is_regular_file(dir_ / "plate" / f)) << f;
-  const std::string gcode = ReadText(dir_ / "plate" / "plate.gcode");
+  const std::string gcode = ReadFile(dir_ / "plate" / "plate.gcode");
   EXPECT_NE(gcode.find("; --- line 3: black -> white -> black ---"), std::string::npos);
   EXPECT_NE(gcode.find("M165 A1 B0 C0 D0 H0"), std::string::npos);  // the printer file's m165
   const fs::path scan = dir_ / "scan.png";
@@ -83,20 +81,20 @@ TEST_F(CliCalibrateNozzle, PlateRenderFitRoundTrip) {
   // Within 5 % on a clean render (calib_nozzle_test holds degraded scans to 10 %).
   EXPECT_NEAR(n.dead_volume, 6.0, 0.3);
   EXPECT_NEAR(n.mixing_volume, 2.0, 0.1);
-  const auto j = nlohmann::json::parse(ReadText(out));
+  const auto j = nlohmann::json::parse(ReadFile(out));
   EXPECT_EQ(j["provenance"]["scan"], "scan.png");
   EXPECT_EQ(j["provenance"]["scan_fnv1a64"].get<std::string>().size(), 16u);
   EXPECT_GT(j["provenance"]["fit"]["exponential"]["dead_volume"]["sigma"].get<double>(), 0);
   for (const char* f : {"fit.svg", "fit.json", "registration.png"})
     EXPECT_TRUE(fs::is_regular_file(report / f)) << f;
-  EXPECT_NE(ReadText(report / "fit.svg").find("<polyline"), std::string::npos);
+  EXPECT_NE(ReadFile(report / "fit.svg").find("<polyline"), std::string::npos);
 }
 
 TEST_F(CliCalibrateNozzle, RrfPlateSetsTheMixWithM567) {
   const auto r = RunFusedep("calibrate plate --flavor rrf --pairs cyan:white --lag-volume 10 -o " +
                             Quote((dir_ / "rrf").string()));
   ASSERT_EQ(r.status, 0) << r.output;
-  const std::string gcode = ReadText(dir_ / "rrf" / "plate.gcode");
+  const std::string gcode = ReadFile(dir_ / "rrf" / "plate.gcode");
   EXPECT_NE(gcode.find("M567 P0 E1:0:0:0:0"), std::string::npos);
   EXPECT_EQ(gcode.find("M165"), std::string::npos);
 }
@@ -168,10 +166,10 @@ TEST(CliPrintNozzleFile, VolumesAtThePixelAreTheStepNozzle) {
                      Quote((dir / "b").string()),
                  env);
   ASSERT_EQ(b.status, 0) << b.output;
-  const auto ja = nlohmann::json::parse(ReadText(dir / "a" / "metrics.json"));
-  const auto jb = nlohmann::json::parse(ReadText(dir / "b" / "metrics.json"));
+  const auto ja = nlohmann::json::parse(ReadFile(dir / "a" / "metrics.json"));
+  const auto jb = nlohmann::json::parse(ReadFile(dir / "b" / "metrics.json"));
   EXPECT_NEAR(ja["psnr"].get<double>(), jb["psnr"].get<double>(), 1e-9);
-  EXPECT_EQ(ReadText(dir / "a" / "feedrates.csv"), ReadText(dir / "b" / "feedrates.csv"));
+  EXPECT_EQ(ReadFile(dir / "a" / "feedrates.csv"), ReadFile(dir / "b" / "feedrates.csv"));
   const auto both = RunFusedep("print " + image + " --nozzle " + Quote(nozzle.string()) +
                                    " --xi 0.5 -o " + Quote((dir / "c").string()),
                                env);

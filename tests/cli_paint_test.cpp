@@ -5,12 +5,12 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "image/image.h"
 #include "support/painted_gcode.h"
 #include "support/run_cli.h"
 #include "support/temp_dir.h"
+#include "util/files.h"
 
 namespace fusedep {
 namespace {
@@ -19,13 +19,6 @@ namespace fs = std::filesystem;
 using testing::PaintData;
 using testing::Quote;
 using testing::RunFusedep;
-
-std::string ReadText(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // Vertical stripes of two colours, `stripes` of them across.
 fs::path StripesPng(const testing::TempDir& dir, int stripes) {
@@ -87,7 +80,7 @@ TEST_F(CliPaint, PaintsARealSliceAndTheGcodeReadsBack) {
                        "--planner delay", "tests/data/paint/small-nozzle.json");
   ASSERT_EQ(r.status, 0) << r.output;
   ExpectPaintOutputs(out);
-  const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
+  const auto m = nlohmann::json::parse(ReadFile(out / "metrics.json"));
   for (const char* k : {"de76_mean", "de76_p95", "de2000_mean", "de2000_p95", "steps",
                         "moves_added", "filament_mm", "print_seconds", "visible_steps"})
     EXPECT_TRUE(m.contains(k)) << k;
@@ -98,12 +91,12 @@ TEST_F(CliPaint, PaintsARealSliceAndTheGcodeReadsBack) {
   EXPECT_EQ(preview.width, 2 * 360);
   EXPECT_EQ(preview.height, 2 * 360);
 
-  const std::string original = ReadText(gcode), painted = ReadText(out / "painted.gcode");
+  const std::string original = ReadFile(gcode), painted = ReadFile(out / "painted.gcode");
   const auto c =
       testing::CheckCorrespondence(testing::RunGcode(original, 5), testing::RunGcode(painted, 5));
   EXPECT_EQ(c.pieces, m["moves_added"].get<int>());
   EXPECT_NE(painted.find("\nM165 A"), std::string::npos);
-  EXPECT_NE(ReadText(out / "layers.svg").find("<polyline"), std::string::npos);
+  EXPECT_NE(ReadFile(out / "layers.svg").find("<polyline"), std::string::npos);
 }
 
 // Visible DeltaE76 must order optimal < delay < naive: on stripes projected from the front and
@@ -120,7 +113,7 @@ TEST_F(CliPaint, OptimalBeatsDelayBeatsNaiveOnVisibleSteps) {
     const fs::path out = dir_ / "order";
     const auto r = Paint(gcode, source, out, "--planner optimal --compare delay,naive", nozzle);
     ASSERT_EQ(r.status, 0) << r.output;
-    const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
+    const auto m = nlohmann::json::parse(ReadFile(out / "metrics.json"));
     const double optimal = m["de76_mean"], delay = m["baselines"][0]["de76_mean"],
                  naive = m["baselines"][1]["de76_mean"];
     EXPECT_EQ(m["baselines"][0]["planner"], "delay");
@@ -139,11 +132,11 @@ TEST_F(CliPaint, PaintsASliceOfATexturedMesh) {
                        "--planner delay --compare naive", "tests/data/paint/small-nozzle.json");
   ASSERT_EQ(r.status, 0) << r.output;
   ExpectPaintOutputs(out);
-  const auto m = nlohmann::json::parse(ReadText(out / "metrics.json"));
+  const auto m = nlohmann::json::parse(ReadFile(out / "metrics.json"));
   EXPECT_GT(m["mix_changes"].get<int>(), 4);  // four texture bands around, a cap colour on top
   EXPECT_LT(m["de76_mean"].get<double>(), m["baselines"][0]["de76_mean"].get<double>());
   const auto c = testing::CheckCorrespondence(
-      testing::RunGcode(ReadText(gcode), 5), testing::RunGcode(ReadText(out / "painted.gcode"), 5));
+      testing::RunGcode(ReadFile(gcode), 5), testing::RunGcode(ReadFile(out / "painted.gcode"), 5));
   EXPECT_EQ(c.pieces, m["moves_added"].get<int>());
 }
 
@@ -157,7 +150,7 @@ TEST_F(CliPaint, BadInputIsOneLineAndNoOutput) {
     return (dir_ / name).string();
   };
   // Meshes beside copies of the test mesh's files: a texture that is not there, no MTL, no UVs.
-  const std::string obj = ReadText(PaintData("tests/data/paint/textured-cylinder.obj"));
+  const std::string obj = ReadFile(PaintData("tests/data/paint/textured-cylinder.obj"));
   fs::copy_file(PaintData("tests/data/paint/stripes.png"), dir_ / "stripes.png");
   file("missing-tex.mtl", "newmtl side\nmap_Kd nothere.png\nnewmtl cap\nKd 1 0 0\n");
   file("plain.mtl", "newmtl side\nmap_Kd stripes.png\nnewmtl cap\nKd 1 0 0\n");

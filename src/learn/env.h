@@ -66,6 +66,11 @@ class BatchEnv {
   const NozzleParams& nozzle(int slot) const { return nozzle_[slot]; }
   // delay_residual's gate and delay's command in the slot's current state (nozzle_inputs).
   double gate(int slot) const { return gate_[slot]; }
+  // Whether the slot's command in its current state is delay's command itself, whatever the
+  // action: delay_residual with the gate closed.
+  bool CommandIsDelays(int slot) const {
+    return spec_.action == ActionMode::kDelayResidual && gate_[slot] == 0.0;
+  }
   const double* delay_command(int slot) const {
     return base_.data() + static_cast<std::size_t>(slot) * n_;
   }

@@ -180,7 +180,7 @@ void LabelStates(ImitationRun& run, std::vector<double>& ustar, std::vector<doub
     const std::int64_t p = run.env.step(e) + crop.nozzle.delay;
     if (p >= len) continue;  // this command reaches no pixel
     // Closed gate: the command is delay's whatever the network says, nothing to learn.
-    if (run.spec.action == ActionMode::kDelayResidual && run.env.gate(e) == 0.0) continue;
+    if (run.env.CommandIsDelays(e)) continue;
     try {
       double m[kMaxMaterials];
       run.env.PredictedChamber(e, m);

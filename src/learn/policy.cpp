@@ -222,12 +222,10 @@ void FirstPass(const ActorKernel& kernel, const ObservationSpec& spec, const Kub
     env.Start(
         k, s.seq, s.begin(k0 + k), s.begin(k0 + k + 1),
         k0 + k == 0 ? nullptr : s.guess.data() + static_cast<std::size_t>(k0 + k) * s.state_size);
-  const bool gated = spec.action == ActionMode::kDelayResidual && spec.nozzle_inputs;
   while (!all_done()) {
     for (int k = 0; k < count; ++k) {
       at[k] = env.step(k);
-      if (trace && at[k] < s.begin(k0 + k + 1))
-        trace->delay[at[k]] = gated && env.gate(k) == 0.0 ? 1 : 0;
+      if (trace && at[k] < s.begin(k0 + k + 1)) trace->delay[at[k]] = env.CommandIsDelays(k);
     }
     actor.Act(env, mean.data());
     env.Step(mean.data(), commands.data(), nullptr, nullptr);
@@ -494,11 +492,7 @@ Mixtures Policy::Commands(std::span<const float> target_lab, const Mixtures& inv
         break;
       }
       const std::int64_t t = one.step(0);
-      if (trace)
-        trace->delay[t] = impl_->info.observation.action == ActionMode::kDelayResidual &&
-                                  impl_->info.observation.nozzle_inputs && one.gate(0) == 0.0
-                              ? 1
-                              : 0;
+      if (trace) trace->delay[t] = one.CommandIsDelays(0);
       // The shadow replays the first run's command (exactly: an action of zero correction
       // would not reproduce it, so it is stepped with the stored command itself).
       shadow.Advance(0, out.row(t).data());

@@ -236,8 +236,7 @@ class PolicyProposal : public Proposal {
       std::copy_n(own_.learned.row(row).begin(), n, u);
       return own_.trace.delay[row] != 0;
     }
-    const bool delay = rerun_.spec().action == ActionMode::kDelayResidual &&
-                       rerun_.spec().nozzle_inputs && rerun_.gate(0) == 0.0;
+    const bool delay = rerun_.CommandIsDelays(0);
     rerun_.Step(own_.trace.actions.data() + row * n, u, nullptr, nullptr);
     shadow_.Advance(0, own_.learned.row(row).data());
     return delay;
