@@ -1,28 +1,43 @@
 #!/usr/bin/env bash
-# Builds the evaluation image set: 20 colour images from Debian packages, cropped square.
+# Builds the evaluation image set, or the training photographs: colour images from Debian
+# packages, cropped square.
 #
 #   scripts/fetch-eval-images.sh [OUT_DIR]     (default data/eval; EVAL_IMAGE_SIZE=512 px)
+#   IMAGE_SET=train scripts/fetch-eval-images.sh [OUT_DIR]   (default data/train)
 #
-# Sources (none of them is one of the bundled samples astronaut, coffee and chelsea):
+# The evaluation set (20 images; none of them is one of the bundled samples astronaut, coffee and
+# chelsea):
 #   - scikit-image's data images (python3-skimage, installed by scripts/install-deps.sh):
 #     6 colour images: photographs, a micrograph, a fundus photograph, a colour wheel, a logo;
 #   - photographs from two desktop wallpaper packages, mate-backgrounds (8) and
-#     plasma-workspace-wallpapers (6). Where a package is not installed, its .deb is fetched with
-#     `apt-get download` into a scratch folder and unpacked there with `dpkg-deb -x`: nothing is
-#     installed on the system.
+#     plasma-workspace-wallpapers (6).
+# The training set (IMAGE_SET=train, the `image_folders` of configs/default.json): other
+# wallpapers of the same two packages (21: photographs, paintings and rendered abstracts; the
+# packages' transparent overlays are left out), none of them in the evaluation set or the samples.
+# Where a package is not installed, its .deb is fetched with `apt-get download` into a scratch
+# folder and unpacked there with `dpkg-deb -x`: nothing is installed on the system.
 # Each image is centre-cropped to a square, resized to EVAL_IMAGE_SIZE px (Lanczos) and written
 # as PNG (alpha composited over white). OUT_DIR/LICENSES.md records each image's source, author
-# and licence, as the packages state them. The set is generated, not committed (data/eval/ is
-# in .gitignore); the script does nothing when OUT_DIR already holds the complete set.
+# and licence, as the packages state them. The sets are generated, not committed (data/eval/ and
+# data/train/ are in .gitignore); the script does nothing when OUT_DIR already holds the
+# complete set.
 set -euo pipefail
 
-out=${1:-data/eval}
+set_name=${IMAGE_SET:-eval}
+case "$set_name" in
+  eval) out=${1:-data/eval} ;;
+  train) out=${1:-data/train} ;;
+  *)
+    echo "fetch-eval-images: IMAGE_SET must be eval or train, got '$set_name'" >&2
+    exit 1
+    ;;
+esac
 size=${EVAL_IMAGE_SIZE:-512}
 python=/usr/bin/python3
 skimage_dir=/usr/lib/python3/dist-packages/skimage/data
 
 # name|package|path inside the package (a glob; the largest match is used)|subject|author|licence
-images=(
+eval_images=(
   "rocket|python3-skimage|$skimage_dir/rocket.jpg|DSCOVR launch on a Falcon 9 at night|SpaceX|public domain (released by SpaceX)"
   "hubble-deep-field|python3-skimage|$skimage_dir/hubble_deep_field.jpg|Hubble eXtreme Deep Field, galaxies|NASA|public domain (NASA imagery)"
   "immunohistochemistry|python3-skimage|$skimage_dir/ihc.png|colonic glands, IHC-stained micrograph|Center for Microscopy And Molecular Imaging (CMMI)|no known copyright restrictions"
@@ -44,6 +59,37 @@ images=(
   "moss|plasma-workspace-wallpapers|/usr/share/wallpapers/summer_1am/contents/images/*|moss stars, fine texture|(metadata)|(metadata)"
   "evening-glow|plasma-workspace-wallpapers|/usr/share/wallpapers/EveningGlow/contents/images/*|rowing boats at sunset|(metadata)|(metadata)"
 )
+
+mate=/usr/share/backgrounds/mate
+plasma=/usr/share/wallpapers
+train_images=(
+  "blinds|mate-backgrounds|$mate/nature/Blinds.jpg|close-up of a green leaf|Lennart Poettering, Andrea Cimitan|GPL-2+"
+  "garden|mate-backgrounds|$mate/nature/Garden.jpg|red and orange marigold|Charles Barbin|GPL-2+"
+  "green-meadow|mate-backgrounds|$mate/nature/GreenMeadow.jpg|blades of grass, close-up|Timothy Schellhase, Lapo Calamandrei|GPL-2+"
+  "wood|mate-backgrounds|$mate/nature/Wood.jpg|pale wood grain|Jean-François Fortin Tam|GPL-2+"
+  "elephants|mate-backgrounds|$mate/abstract/Elephants.jpg|painting of elephants in blue and grey|Wyng Stancikaite|GPL-2+"
+  "altai|plasma-workspace-wallpapers|$plasma/Altai/contents/images/*|low-poly mountains over a lake (render)|(metadata)|(metadata)"
+  "autumn|plasma-workspace-wallpapers|$plasma/Autumn/contents/images/*|painted tree in autumn colours|(metadata)|(metadata)"
+  "canopee|plasma-workspace-wallpapers|$plasma/Canopee/contents/images/*|abstract render, green, yellow and blue|(metadata)|(metadata)"
+  "cascade|plasma-workspace-wallpapers|$plasma/Cascade/contents/images/*|abstract render, blue and green hexagons|(metadata)|(metadata)"
+  "cold-ripple|plasma-workspace-wallpapers|$plasma/ColdRipple/contents/images/*|jetty in grey fog|(metadata)|(metadata)"
+  "darkest-hour|plasma-workspace-wallpapers|$plasma/DarkestHour/contents/images/*|lake at dusk, dark blue|(metadata)|(metadata)"
+  "ice-cold|plasma-workspace-wallpapers|$plasma/IceCold/contents/images/*|abstract render, shades of blue|(metadata)|(metadata)"
+  "kite|plasma-workspace-wallpapers|$plasma/Kite/contents/images/*|kite in a blue sky|(metadata)|(metadata)"
+  "milky-way|plasma-workspace-wallpapers|$plasma/MilkyWay/contents/images/*|particles on a purple gradient|(metadata)|(metadata)"
+  "one-stands-out|plasma-workspace-wallpapers|$plasma/OneStandsOut/contents/images/*|moss stars, one of them orange|(metadata)|(metadata)"
+  "shell|plasma-workspace-wallpapers|$plasma/Shell/contents/images/*|abstract render, purple and blue facets|(metadata)|(metadata)"
+  "volna|plasma-workspace-wallpapers|$plasma/Volna/contents/images/*|aerial view of a beach and waves|(metadata)|(metadata)"
+  "honeywave|plasma-workspace-wallpapers|$plasma/Honeywave/contents/images/*|abstract render, orange and blue|(metadata)|(metadata)"
+  "opal|plasma-workspace-wallpapers|$plasma/Opal/contents/images/*|abstract render, purple and orange|(metadata)|(metadata)"
+  "kokkini|plasma-workspace-wallpapers|$plasma/Kokkini/contents/images/*|abstract render, red and blue|(metadata)|(metadata)"
+  "grey|plasma-workspace-wallpapers|$plasma/Grey/contents/images/*|black and white architecture|(metadata)|(metadata)"
+)
+if [ "$set_name" = train ]; then
+  images=("${train_images[@]}")
+else
+  images=("${eval_images[@]}")
+fi
 
 complete=1
 for entry in "${images[@]}"; do
@@ -106,12 +152,12 @@ for entry in "${images[@]}"; do
     "$author" "$licence" >>"$manifest"
 done
 
-"$python" - "$manifest" "$out" "$size" <<'EOF'
+"$python" - "$manifest" "$out" "$size" "$set_name" <<'EOF'
 # Crops, resizes and writes each image; writes LICENSES.md last (the mark of a complete set).
 import glob, json, os, sys
 from PIL import Image
 
-manifest, out, size = sys.argv[1], sys.argv[2], int(sys.argv[3])
+manifest, out, size, set_name = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
 rows = [line.rstrip("\n").split("\t") for line in open(manifest, encoding="utf-8")]
 licence_rows = []
 for name, pkg, pattern, shown, subject, author, licence in rows:
@@ -151,14 +197,19 @@ for name, pkg, pattern, shown, subject, author, licence in rows:
     licence_rows.append((name, subject, pkg, shown_file, f"{w}x{h}", author, licence))
     print(f"  {name}.png  <- {pkg}: {shown_file}")
 
+title, note = {
+    "eval": ("Evaluation images", "None is one of the bundled samples in `data/samples/`."),
+    "train": ("Training images (`IMAGE_SET=train`)",
+              "None is one of the evaluation images (`data/eval/`) or the bundled samples."),
+}[set_name]
 lines = [
-    "# Evaluation images",
+    f"# {title}",
     "",
     f"Generated by `scripts/fetch-eval-images.sh`: {len(licence_rows)} colour images from Debian "
     f"packages, each centre-cropped to a square and resized to {size} px (Lanczos), alpha "
     "composited over white. Authors and licences as the packages state them (scikit-image's "
     "`skimage/data/_fetchers.py`; the Debian copyright file of mate-backgrounds; each Plasma "
-    "wallpaper's `metadata.json`). None is one of the bundled samples in `data/samples/`.",
+    "wallpaper's `metadata.json`). " + note,
     "",
     "| file | subject | package: source file (original size) | author | licence |",
     "| --- | --- | --- | --- | --- |",
