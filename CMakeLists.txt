@@ -25,7 +25,18 @@ find_package(CLI11 REQUIRED)
 find_package(tinyobjloader REQUIRED)  # OBJ + MTL for paint's mesh colour source
 # calib: ArUco markers and homography (OpenCV with contrib), robust least squares (Ceres).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d aruco)
+# Debian's Ceres target names ATLAS's libf77blas and libatlas beside the system's libblas, and its
+# SuiteSparse dependencies look for BLAS with CMake's FindBLAS, which prefers ATLAS
+# (libatlas-base-dev comes with libceres-dev). Linked first, ATLAS then supplies the BLAS of the
+# whole program, LibTorch's included, instead of the OpenBLAS that scripts/install-deps.sh
+# installs behind libblas.so.3: `fusedep train` trained a different policy than the same
+# configuration in bench_learn_train. Ceres needs only the standard BLAS and LAPACK symbols,
+# which the system's libblas and liblapack provide ("Generic").
+set(BLA_VENDOR Generic)
 find_package(Ceres REQUIRED)
+get_target_property(_ceres_links Ceres::ceres INTERFACE_LINK_LIBRARIES)
+list(FILTER _ceres_links EXCLUDE REGEX "/lib(f77blas|atlas)\\.so$")
+set_target_properties(Ceres::ceres PROPERTIES INTERFACE_LINK_LIBRARIES "${_ceres_links}")
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 
 # -Wno-restrict: GCC 12 reports false positives inside libstdc++ string code (GCC bug 105329).

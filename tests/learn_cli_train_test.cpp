@@ -1,6 +1,7 @@
 // Whole-program tests of `fusedep train`: --config, --stop-after and --resume from the command
 // line, a run stopped inside the imitation phase and resumed giving what an uninterrupted run
-// gives, and errors exiting with status 1.
+// gives, the program training what the library trains, and errors exiting with status 1.
+#include <dlfcn.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -12,7 +13,9 @@
 #include <vector>
 
 #include "learn/checkpoint.h"
+#include "learn/config.h"
 #include "learn/container.h"
+#include "learn/train.h"
 #include "support/run_cli.h"
 #include "support/run_files.h"
 #include "support/temp_dir.h"
@@ -73,6 +76,32 @@ TEST_F(CliTrainTest, StoppedMidImitationAndResumedEqualsAnUninterruptedRun) {
   EXPECT_EQ(ReadFile(dir_ / "whole" / "config.json"), ReadFile(dir_ / "resumed" / "config.json"));
   EXPECT_NE(ReadFile(dir_ / "whole" / "config.json").find("\"imitation_rounds\": 3"),
             std::string::npos);
+}
+
+// `fusedep train` and the library (here, in this process) train the same policy bit for bit. The
+// program once took its BLAS from ATLAS, which Debian's Ceres linked into it ahead of the
+// system's libblas (CMakeLists.txt), and trained a different policy from the same configuration.
+TEST_F(CliTrainTest, TrainsWhatTheLibraryTrainsBitForBit) {
+  const auto cli = Train("program", "");
+  ASSERT_EQ(cli.status, 0) << cli.output;
+  learn::Train(learn::ParseTrainConfig(kTinyConfig, "tiny config"), dir_ / "library", false);
+  EXPECT_TRUE(ReadFile(dir_ / "program" / "policy.pt") == ReadFile(dir_ / "library" / "policy.pt"))
+      << "the policy files differ";
+  EXPECT_EQ(RowsWithoutWallTime(dir_ / "program" / "imitation.csv"),
+            RowsWithoutWallTime(dir_ / "library" / "imitation.csv"));
+}
+
+// This process's BLAS (LibTorch's matrix products) is the system's libblas.so.3, the library
+// scripts/install-deps.sh points at OpenBLAS, not one linked ahead of it.
+TEST(Blas, IsTheSystemsLibblas) {
+  void* blas = dlopen("libblas.so.3", RTLD_NOW | RTLD_NOLOAD);
+  ASSERT_NE(blas, nullptr) << "libblas.so.3 is not loaded";
+  void* used = dlsym(RTLD_DEFAULT, "sgemm_");
+  ASSERT_NE(used, nullptr);
+  Dl_info where{};
+  ASSERT_NE(dladdr(used, &where), 0);
+  EXPECT_EQ(used, dlsym(blas, "sgemm_")) << "sgemm_ comes from " << where.dli_fname;
+  dlclose(blas);
 }
 
 // README: errors print one line naming the problem and exit with status 1.
