@@ -100,7 +100,7 @@ StructureWeights MakeStructureWeights(const Job& job, int threads) {
   return out;
 }
 
-// A candidate's colour error over steps [begin, begin + errors / 3), summed three ways.
+// A candidate's colour error over steps [begin, begin + errors / 3), summed five ways.
 struct Cost {
   std::int64_t begin = 0;
   double sum = 0.0;            // sum w e (mean DeltaE76)
@@ -119,8 +119,7 @@ struct Cost {
     return sum <= o.sum && squared <= o.squared && rgb <= o.rgb && sensitive <= o.sensitive;
   }
   bool NoWorseThan(const Cost& o) const {
-    return sum <= o.sum && squared <= o.squared && rgb <= o.rgb && sensitive <= o.sensitive &&
-           structural <= o.structural;
+    return RunningNoWorseThan(o) && structural <= o.structural;
   }
 };
 

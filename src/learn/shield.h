@@ -7,12 +7,15 @@
 // simulator and the Kubelka-Munk colour of each deposit):
 //   the proposal over the chunk, then the delay rule over the next `lookahead` steps;
 //   the delay rule over the chunk and the same lookahead.
-// Each step's colour error e_t = DeltaE76(deposit, target) counts with the job's weight w_t and is
-// summed twice, as sum w e (the mean DeltaE76) and as sum w e^2 (a squared error, PSNR's kind).
-// The proposal's chunk is kept when neither of its sums exceeds delay's; otherwise the chunk is
-// delay's. Only the chunk is committed. The lookahead makes a candidate pay for what its last
-// commands do after the chunk (the dead volume holds them back n steps, the chamber mixes them
-// in over more), judged by the same continuation for both.
+// Each step's colour error counts with the job's weight w_t and is summed five ways, one proxy
+// per metric the evaluation reports: sum w e and sum w e^2 with e = DeltaE76(deposit, target)
+// (mean DeltaE76), the squared sRGB error (PSNR), that error weighted per channel by SSIM's
+// sensitivity to the target's local mean and variance, and SSIM's first-order luminance and
+// structure loss along the path (docs/learning.md, "The shield"). The proposal's chunk is kept
+// when none of its sums exceeds delay's; otherwise the chunk is delay's. Only the chunk is
+// committed. The lookahead makes a candidate pay for what its last commands do after the chunk (the
+// dead volume holds them back n steps, the chamber mixes them in over more), judged by the same
+// continuation for both.
 //
 // Why the whole plan is then no worse than delay's own: each choice is at most as costly as
 // running delay from the same state to the lookahead's end, and delay forgets its start state
