@@ -12,7 +12,8 @@ set(allowed_eval ${allowed_print} eval)
 # learn scores its validation prints with eval's metrics.
 set(allowed_learn ${allowed_control} eval learn)
 # paint plans sliced toolpaths with the registry's planners; like run, it never includes learn.
-set(allowed_paint ${allowed_control} paint)
+# It labels its previews with eval's figure font.
+set(allowed_paint ${allowed_control} eval paint)
 # calib fits the nozzle and the materials to printed tests; it uses paint's nozzle in volumes.
 set(allowed_calib ${allowed_control} eval paint calib)
 # run takes planners from the registry: it never includes learn (and so never needs LibTorch).

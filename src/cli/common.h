@@ -70,6 +70,7 @@ void RegisterSimulateCommand(CLI::App& app);
 void RegisterPrintCommand(CLI::App& app);
 void RegisterEvalCommand(CLI::App& app);
 void RegisterPaintCommand(CLI::App& app);
+void RegisterScoreCommand(CLI::App& app);
 void RegisterCalibrateCommand(CLI::App& app);
 // The parts of `fusedep calibrate` (one file each), called by RegisterCalibrateCommand: the
 // nozzle (plate, render, fit: cli/calibrate_nozzle.cpp) and the colours (swatches, colors:

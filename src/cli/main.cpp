@@ -45,6 +45,7 @@ int main(int argc, char** argv) {
   fusedep::cli::RegisterPrintCommand(app);
   fusedep::cli::RegisterEvalCommand(app);
   fusedep::cli::RegisterPaintCommand(app);
+  fusedep::cli::RegisterScoreCommand(app);
   fusedep::cli::RegisterCalibrateCommand(app);
 #ifdef FUSEDEP_HAS_LEARN
   fusedep::cli::RegisterTrainCommand(app);

@@ -47,37 +47,14 @@ std::vector<std::string> SplitList(const std::string& s) {
   return out;
 }
 
-// The bars of the paint's long stages (reading, resampling, planning, writing), one at a time.
-// Reading gets a bar only when it reports before the end (files of more than 64 k lines), so
-// that an error in a later check stays the only line of a short run.
-class PaintBars {
- public:
-  void operator()(const std::string& stage, double fraction) {
-    if (stage != stage_) {
-      bar_.reset();
-      stage_ = stage;
-      if ((stage == "read" && fraction < 1) || stage == "resample" || stage == "write" ||
-          stage.find("planner") != std::string::npos)
-        bar_ = std::make_unique<ProgressBar>(stage, 1.0, "");
-    }
-    if (bar_) bar_->Update(fraction);
-  }
-  void Finish() { bar_.reset(); }
-
- private:
-  std::unique_ptr<ProgressBar> bar_;
-  std::string stage_;
-};
-
 void RunPaint(const PaintArgs& a) {
-  PaintBars bars;
+  StageBars bars;
   const Toolpath toolpath = LoadToolpath(a.gcode, [&](double f) { bars("read", f); });
   bars.Finish();
   const auto source = MakeColorSource(a.color, ObjectBox(toolpath));
   const Materials materials = LoadMaterialsOption(a.common);
   const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
-  const fs::path printer_file = a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer);
-  const PrinterDescription printer = LoadPrinter(printer_file);
+  const PrinterDescription printer = LoadPrinter(run::PrinterPath(a.printer));
   const GcodeFlavor flavor = a.flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.flavor);
   PaintSettings s;
   s.planner = a.planner;
@@ -144,8 +121,8 @@ void RegisterPaintCommand(CLI::App& app) {
   cmd->add_option("--nozzle", args->nozzle,
                   "Nozzle file (mixing and dead volume, mm^3); default: " + DefaultNozzlePath());
   cmd->add_option("--printer", args->printer,
-                  "Printer description (flavour, mixing mode, filament, merge tolerance); "
-                  "default: " +
+                  "Printer description, a file or the name of one in data/printers (flavour, "
+                  "mixing mode, filament, merge tolerance); default: " +
                       DefaultPrinterPath().string());
   cmd->add_option("--flavor", args->flavor, "marlin or rrf: overrides the printer file's");
   cmd->add_option("--visibility", args->visibility,

@@ -77,4 +77,15 @@ void ProgressBar::Draw(bool final_draw) {
   std::fflush(out_);
 }
 
+void StageBars::operator()(const std::string& stage, double fraction) {
+  if (stage != stage_) {
+    bar_.reset();
+    stage_ = stage;
+    if ((stage == "read" && fraction < 1) || stage == "resample" || stage == "write" ||
+        stage.find("planner") != std::string::npos)
+      bar_ = std::make_unique<ProgressBar>(stage, 1.0, "");
+  }
+  if (bar_) bar_->Update(fraction);
+}
+
 }  // namespace fusedep::cli

@@ -2,6 +2,7 @@
 #pragma once
 #include <chrono>
 #include <cstdio>
+#include <memory>
 #include <string>
 
 namespace fusedep::cli {
@@ -27,6 +28,20 @@ class ProgressBar {
   bool tty_, finished_ = false;
   int last_decile_ = -1;
   std::chrono::steady_clock::time_point start_, last_draw_;
+};
+
+// The bars of paint's and score's long stages (reading, resampling, planning, writing), one at a
+// time: called with (stage, fraction). Reading gets a bar only when it reports before the end
+// (files of more than 64 k lines), so that an error in a later check stays the only line of a
+// short run.
+class StageBars {
+ public:
+  void operator()(const std::string& stage, double fraction);
+  void Finish() { bar_.reset(); }
+
+ private:
+  std::unique_ptr<ProgressBar> bar_;
+  std::string stage_;
 };
 
 }  // namespace fusedep::cli

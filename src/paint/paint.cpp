@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <tuple>
 
 #include "color/color_space.h"
 #include "color/delta_e.h"
@@ -21,53 +22,29 @@ namespace fusedep {
 
 namespace {
 
-// The targets gamut-mapped in one image of at most 4096 px a row (GamutMap::Map is parallel).
-GamutMapped MapTargets(const PaintSteps& steps, const GamutMap& gamut, int threads) {
-  const auto t_count = static_cast<std::size_t>(steps.count);
-  Image img;
-  img.width = static_cast<int>(std::min<std::size_t>(t_count, 4096));
-  img.height = static_cast<int>((t_count + img.width - 1) / img.width);
-  img.rgb.assign(img.Pixels() * 3, 255);
-  for (std::size_t i = 0; i < t_count * 3; ++i)
-    img.rgb[i] = static_cast<std::uint8_t>(
-        std::lround(std::clamp(color::LinearToSrgb(double(steps.linear_rgb[i])), 0.0, 1.0) * 255));
-  GamutMapped m = gamut.Map(img, threads);
-  m.lab.resize(t_count * 3);
-  m.srgb.resize(t_count * 3);
-  m.mixtures.w.resize(t_count * static_cast<std::size_t>(m.mixtures.materials));
-  return m;
-}
-
-double WeightedPercentile(std::vector<std::pair<float, float>> v, double q) {
-  if (v.empty()) return std::nan("");
+// The weighted median and 95th percentile of (value, weight) pairs: the smallest value whose
+// cumulative weight reaches q of the total (NaN for none).
+std::pair<double, double> WeightedMedianP95(std::vector<std::pair<float, float>> v) {
+  if (v.empty()) return {std::nan(""), std::nan("")};
   std::sort(v.begin(), v.end());
   double total = 0;
   for (const auto& p : v) total += p.second;
-  double acc = 0;
-  for (const auto& p : v) {
-    acc += p.second;
-    if (acc >= q * total) return p.first;
-  }
-  return v.back().first;
-}
-
-double PrintSeconds(const Toolpath& path) {
-  double s = 0;
-  for (const ToolpathMove& m : path.moves) {
-    double len = std::hypot(m.to[0] - m.from[0], m.to[1] - m.from[1], m.to[2] - m.from[2]);
-    if (len == 0) len = std::abs(m.e);
-    if (m.feed > 0) s += len / (m.feed / 60.0);
-  }
-  return s;
+  auto at = [&](double q) {
+    double acc = 0;
+    for (const auto& p : v) {
+      acc += p.second;
+      if (acc >= q * total) return static_cast<double>(p.first);
+    }
+    return static_cast<double>(v.back().first);
+  };
+  return {at(0.5), at(0.95)};
 }
 
 nlohmann::json ScoreJson(const PaintScore& s) {
-  return {{"planner", s.planner},
-          {"de76_mean", FiniteOrNull(s.de76_mean)},
-          {"de76_p95", FiniteOrNull(s.de76_p95)},
-          {"de2000_mean", FiniteOrNull(s.de2000_mean)},
-          {"de2000_p95", FiniteOrNull(s.de2000_p95)},
-          {"plan_seconds", s.plan_seconds}};
+  nlohmann::json j = VisibleErrorJson(s);
+  j["planner"] = s.planner;
+  j["plan_seconds"] = s.plan_seconds;
+  return j;
 }
 
 std::string Header(const std::vector<std::string>& names, const VolumeNozzle& nozzle,
@@ -90,6 +67,39 @@ std::string Header(const std::vector<std::string>& names, const VolumeNozzle& no
 
 }  // namespace
 
+// In one image of at most 4096 px a row (GamutMap::Map is parallel).
+GamutMapped MapStepTargets(const PaintSteps& steps, const GamutMap& gamut, int threads) {
+  const auto t_count = static_cast<std::size_t>(steps.count);
+  Image img;
+  img.width = static_cast<int>(std::min<std::size_t>(t_count, 4096));
+  img.height = static_cast<int>((t_count + img.width - 1) / img.width);
+  img.rgb.assign(img.Pixels() * 3, 255);
+  for (std::size_t i = 0; i < t_count * 3; ++i)
+    img.rgb[i] = static_cast<std::uint8_t>(
+        std::lround(std::clamp(color::LinearToSrgb(double(steps.linear_rgb[i])), 0.0, 1.0) * 255));
+  GamutMapped m = gamut.Map(img, threads);
+  m.lab.resize(t_count * 3);
+  m.srgb.resize(t_count * 3);
+  m.mixtures.w.resize(t_count * static_cast<std::size_t>(m.mixtures.materials));
+  return m;
+}
+
+double PrintSeconds(const Toolpath& path) {
+  double s = 0;
+  for (const ToolpathMove& m : path.moves) {
+    double len = std::hypot(m.to[0] - m.from[0], m.to[1] - m.from[1], m.to[2] - m.from[2]);
+    if (len == 0) len = std::abs(m.e);
+    if (m.feed > 0) s += len / (m.feed / 60.0);
+  }
+  return s;
+}
+
+nlohmann::json VisibleErrorJson(const PaintScore& s) {
+  return {{"de76_mean", FiniteOrNull(s.de76_mean)},       {"de76_median", FiniteOrNull(s.de76_median)},
+          {"de76_p95", FiniteOrNull(s.de76_p95)},         {"de2000_mean", FiniteOrNull(s.de2000_mean)},
+          {"de2000_median", FiniteOrNull(s.de2000_median)}, {"de2000_p95", FiniteOrNull(s.de2000_p95)}};
+}
+
 Job MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
                  const KubelkaMunk& km, const NozzleParams& nozzle) {
   Job job;
@@ -110,6 +120,7 @@ PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
   std::vector<double> lab(t_count * 3);
   job.km->Lab(std::span<const double>(m.w), std::span<double>(lab));
   s.deposit_srgb.resize(t_count * 3);
+  s.step_de76.resize(t_count);
   std::vector<std::pair<float, float>> e76, e2000;
   std::vector<double> layer_sum(static_cast<std::size_t>(layers), 0.0), layer_w(layer_sum);
   double w_total = 0, sum76 = 0, sum2000 = 0;
@@ -117,11 +128,13 @@ PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
     const color::Vec3<double> got{lab[t * 3], lab[t * 3 + 1], lab[t * 3 + 2]};
     const auto srgb = color::LabToSrgb(got);
     for (int i = 0; i < 3; ++i) s.deposit_srgb[t * 3 + i] = static_cast<float>(srgb[i]);
-    const double w = steps.weight[t];
-    if (!(w > 0)) continue;
     const color::Vec3<double> want{job.target_lab[t * 3], job.target_lab[t * 3 + 1],
                                    job.target_lab[t * 3 + 2]};
-    const double d76 = color::DeltaE76(got, want), d2000 = color::DeltaE2000(got, want);
+    const double d76 = color::DeltaE76(got, want);
+    s.step_de76[t] = static_cast<float>(d76);
+    const double w = steps.weight[t];
+    if (!(w > 0)) continue;
+    const double d2000 = color::DeltaE2000(got, want);
     e76.push_back({static_cast<float>(d76), static_cast<float>(w)});
     e2000.push_back({static_cast<float>(d2000), static_cast<float>(w)});
     w_total += w;
@@ -135,8 +148,8 @@ PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
   }
   s.de76_mean = w_total > 0 ? sum76 / w_total : std::nan("");
   s.de2000_mean = w_total > 0 ? sum2000 / w_total : std::nan("");
-  s.de76_p95 = WeightedPercentile(std::move(e76), 0.95);
-  s.de2000_p95 = WeightedPercentile(std::move(e2000), 0.95);
+  std::tie(s.de76_median, s.de76_p95) = WeightedMedianP95(std::move(e76));
+  std::tie(s.de2000_median, s.de2000_p95) = WeightedMedianP95(std::move(e2000));
   for (std::size_t l = 0; l < layer_sum.size(); ++l)
     s.layer_de76.push_back(layer_w[l] > 0 ? layer_sum[l] / layer_w[l] : std::nan(""));
   s.commands = std::move(commands);
@@ -164,7 +177,7 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   PaintSteps steps = Resample(path, area, settings.step_volume, settings.visibility, source,
                               [&](double f) { report("resample", f); });
   report("gamut", 0);
-  GamutMapped mapped = MapTargets(steps, gamut, settings.threads);
+  GamutMapped mapped = MapStepTargets(steps, gamut, settings.threads);
   std::vector<float> target_srgb = mapped.srgb;
   const Job job =
       MakePaintJob(steps, std::move(mapped.lab), std::move(mapped.mixtures), km, step_nozzle);
@@ -196,8 +209,10 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
                               &stats, [&](double f) { report("write", f); });
   report("preview", 0);
   const auto view = source.View();
-  r.preview = RenderPreview(path, steps, {view, {-0.6, -0.8, 0.55}},
+  r.preview = RenderPreview(path, steps, {view, kObliqueView},
                             {&target_srgb, &scores[0].deposit_srgb}, settings.preview_px);
+  LabelColumns(r.preview, settings.preview_px,
+               {"target", "simulated deposit (" + settings.planner + ")"});
   r.plot_svg = LayerPlotSvg(scores);
 
   nlohmann::json& j = r.metrics;
@@ -221,6 +236,13 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   j["filament_mm"] = filament;
   j["print_seconds"] = PrintSeconds(path);
   j["layers"] = layers;
+  // What the written file feeds: each step's run mix (merged, rounded); `fusedep score` of
+  // painted.gcode reproduces these figures (docs/score.md).
+  const PaintScore written =
+      ScorePlan(job, steps,
+                WrittenMixes(scores[0].commands, settings.merge_tolerance, settings.dialect.decimals),
+                settings.planner, layers);
+  j["written"] = VisibleErrorJson(written);
   nlohmann::json base = nlohmann::json::array();
   for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
   j["baselines"] = base;

@@ -37,18 +37,34 @@ struct PaintSettings {
 Job MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
                  const KubelkaMunk& km, const NozzleParams& nozzle);
 
-// One planner's plan scored on the visible steps (weight > 0; means weighted by the weights).
+// The steps' colours gamut-mapped (the targets: CIELAB, sRGB and inverse mixtures, T rows).
+GamutMapped MapStepTargets(const PaintSteps& steps, const GamutMap& gamut, int threads);
+
+// A command sequence scored on the visible steps (weight > 0): means, medians and 95th
+// percentiles weighted by the weights (a weighted percentile q is the smallest error whose
+// cumulative weight reaches q of the total). `paint` scores each planner's plan with it and
+// `score` a file's own mixes, so both report the same figures for the same commands.
 struct PaintScore {
-  std::string planner;
-  double de76_mean = 0, de76_p95 = 0, de2000_mean = 0, de2000_p95 = 0;
+  std::string planner;  // what was scored (a planner's name; score: "source", "commanded")
+  double de76_mean = 0, de76_median = 0, de76_p95 = 0;
+  double de2000_mean = 0, de2000_median = 0, de2000_p95 = 0;
   std::vector<double> layer_de76;  // per layer: weighted mean over its visible steps (NaN: none)
+  std::vector<float> step_de76;    // per step, seen or not
   double plan_seconds = 0;
   std::vector<float> deposit_srgb;  // T x 3
   Mixtures commands;
 };
-// Simulates the commands through the nozzle and scores the deposit against the targets.
+// Simulates the commands through the nozzle and scores the deposit against the job's targets.
 PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
                      std::string planner, int layers);
+// The score's error fields as metrics.json names them: de76_mean, de76_median, de76_p95,
+// de2000_mean, de2000_median, de2000_p95 (null where not finite).
+nlohmann::json VisibleErrorJson(const PaintScore& score);
+
+// The preview's second view: from the front-left, above (towards the viewer).
+inline constexpr std::array<double, 3> kObliqueView = {-0.6, -0.8, 0.55};
+// Path length over feed rate, every move (s).
+double PrintSeconds(const Toolpath& path);
 
 struct PaintResult {
   std::string gcode;

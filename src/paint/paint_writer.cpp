@@ -253,6 +253,20 @@ bool HoldsCommand(std::string_view line) {
 
 }  // namespace
 
+Mixtures WrittenMixes(const Mixtures& commands, double merge_tolerance, int decimals) {
+  const MixRuns runs = PlanRuns(commands, merge_tolerance, decimals);
+  Mixtures out(commands.rows(), commands.materials);
+  const double scale = static_cast<double>(Pow10(decimals));
+  for (std::size_t r = 0; r + 1 < runs.first.size(); ++r) {
+    const auto mix = runs.Mix(r);
+    for (auto t = static_cast<std::size_t>(runs.first[r]);
+         t < static_cast<std::size_t>(runs.first[r + 1]); ++t)
+      for (std::size_t i = 0; i < mix.size(); ++i)
+        out.row(t)[i] = static_cast<double>(mix[i]) / scale;
+  }
+  return out;
+}
+
 std::string WritePaintedGcode(const Toolpath& path, const std::vector<double>& cumulative,
                               double step_volume, const Mixtures& commands,
                               const PaintWriterOptions& options, PaintWriteStats* stats_out,

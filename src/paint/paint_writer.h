@@ -46,6 +46,10 @@ struct PaintWriteStats {
   std::vector<double> filament_mm;  // per material, mm of filament deposited
 };
 
+// The mix the writer sets for each step: its run's rounded mean (the rules above), as fractions;
+// steps x materials. What a printer is fed where the plan asked for `commands`.
+Mixtures WrittenMixes(const Mixtures& commands, double merge_tolerance, int decimals);
+
 // Writes the painted G-code. `cumulative` and `step_volume` are those of the resampled steps and
 // `commands` has one row per step. Throws Error (before producing any text) when the commands are
 // not steps x materials, hold a non-finite or negative value or a row off the simplex, the names

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <limits>
 
+#include "eval/figures.h"
+
 namespace fusedep {
 
 namespace {
@@ -109,6 +111,14 @@ Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
         }
   }
   return img;
+}
+
+void LabelColumns(Image& image, int panel, const std::vector<std::string>& labels) {
+  constexpr int kMargin = 4;
+  for (std::size_t c = 0; c < labels.size(); ++c) {
+    const int scale = TextWidth(labels[c], 2) <= panel - 2 * kMargin ? 2 : 1;
+    DrawText(image, static_cast<int>(c) * panel + kMargin, kMargin, labels[c], scale, {0, 0, 0});
+  }
 }
 
 }  // namespace fusedep

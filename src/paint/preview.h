@@ -9,6 +9,7 @@
 // right), each panel `panel` pixels square over a white background.
 #pragma once
 #include <array>
+#include <string>
 #include <vector>
 
 #include "image/image.h"
@@ -21,5 +22,9 @@ namespace fusedep {
 Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
                     const std::vector<std::array<double, 3>>& views,
                     const std::vector<const std::vector<float>*>& colors, int panel);
+
+// Writes each column's label in black at the top left of its first panel (eval's figure font,
+// larger where it fits), over the background margin the camera leaves above the object.
+void LabelColumns(Image& image, int panel, const std::vector<std::string>& labels);
 
 }  // namespace fusedep

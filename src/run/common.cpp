@@ -60,4 +60,11 @@ Image LoadTargetImage(const std::string& path, int width) {
 
 std::filesystem::path DefaultPrinterPath() { return DataFile("printers/mixing-5.json"); }
 
+std::filesystem::path PrinterPath(const std::string& value) {
+  if (value.empty()) return DefaultPrinterPath();
+  const bool bare = value.find('/') == std::string::npos && !value.ends_with(".json");
+  if (bare && !std::filesystem::exists(value)) return DataFile("printers/" + value + ".json");
+  return value;
+}
+
 }  // namespace fusedep::run

@@ -60,5 +60,8 @@ GamutMap LoadGamut(const Materials& materials, const CommonOptions& options,
 Image LoadTargetImage(const std::string& path, int width);
 // The default printer description, data/printers/mixing-5.json.
 std::filesystem::path DefaultPrinterPath();
+// The printer file a --printer value names: the default when empty; data/printers/VALUE.json when
+// VALUE is a bare name (no '/', no ".json") and no file VALUE exists; else VALUE as a path.
+std::filesystem::path PrinterPath(const std::string& value);
 
 }  // namespace fusedep::run
