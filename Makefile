@@ -24,7 +24,7 @@ FUZZ_SMOKE_SECONDS ?= 3
 CCACHE := $(shell command -v ccache 2>/dev/null)
 
 .PHONY: all deps build run test bench clean eval eval-learned regression-figures fuzz-build fuzz fuzz-smoke \
-  format-check paint-demo
+  format-check paint-demo score-demo
 
 all: build
 
@@ -42,7 +42,8 @@ run: build
 
 # make paint-demo: slices the bundled demo vase with PrusaSlicer and paints it with colour bands
 # along Z (README, "Painting a sliced object"); outputs in out/paint-demo/.
-PAINT_COLOR ?= gradient:z:\#e02020,\#f0d020,\#2040e0,\#20a040,\#e02020
+PAINT_COLORS ?= \#e02020,\#f0d020,\#2040e0,\#20a040,\#e02020
+PAINT_COLOR ?= gradient:z:$(PAINT_COLORS)
 paint-demo: build
 	@mkdir -p out/paint-demo
 	prusa-slicer --export-gcode --load data/slicer/prusa-0.4mm.ini \
@@ -50,6 +51,29 @@ paint-demo: build
 	$(BUILD)/fusedep paint out/paint-demo/demo-vase.gcode --color '$(PAINT_COLOR)' \
 	  -o out/paint-demo --planner optimal --compare delay,naive
 	@echo "Look at out/paint-demo/: preview.png, layers.svg, metrics.json; painted.gcode is for the printer."
+
+# make score-demo: what per-layer mixing scripts of the kind slicers ship deposit on the demo vase
+# against paint-demo's gradient, beside what paint's own file deposits (docs/score.md): a blend
+# between the gradient's colours (their inverse mixtures, from fusedep print --controller naive
+# of a strip of them) and a script with each layer's own colour; outputs in out/score-demo/.
+SCORE_OUT ?= out/score-demo
+score-demo: paint-demo
+	@mkdir -p $(SCORE_OUT)
+	$(PYTHON) tests/support/gradient_strip.py '$(PAINT_COLORS)' 5 $(SCORE_OUT)/stops.ppm
+	$(BUILD)/fusedep print $(SCORE_OUT)/stops.ppm --controller naive -o $(SCORE_OUT)/stops
+	$(PYTHON) tests/support/per_layer_blend.py out/paint-demo/demo-vase.gcode \
+	  $(SCORE_OUT)/blend.gcode --stops-csv $(SCORE_OUT)/stops/feedrates.csv
+	$(PYTHON) tests/support/gradient_strip.py '$(PAINT_COLORS)' \
+	  $$(grep -c '^;LAYER_CHANGE' out/paint-demo/demo-vase.gcode) $(SCORE_OUT)/layers.ppm
+	$(BUILD)/fusedep print $(SCORE_OUT)/layers.ppm --controller naive -o $(SCORE_OUT)/layers
+	$(PYTHON) tests/support/per_layer_blend.py out/paint-demo/demo-vase.gcode \
+	  $(SCORE_OUT)/per-layer.gcode --stops-csv $(SCORE_OUT)/layers/feedrates.csv
+	$(BUILD)/fusedep score $(SCORE_OUT)/blend.gcode --color '$(PAINT_COLOR)' -o $(SCORE_OUT)/blend
+	$(BUILD)/fusedep score $(SCORE_OUT)/per-layer.gcode --color '$(PAINT_COLOR)' \
+	  -o $(SCORE_OUT)/per-layer
+	$(BUILD)/fusedep score out/paint-demo/painted.gcode --color '$(PAINT_COLOR)' \
+	  -o $(SCORE_OUT)/paint
+	@echo "Compare $(SCORE_OUT)/{blend,per-layer,paint}/metrics.json and preview.png."
 
 test: build fuzz-build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)

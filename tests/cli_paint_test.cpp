@@ -46,17 +46,8 @@ void ExpectPaintOutputs(const fs::path& out) {
     EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
 }
 
-class CliPaint : public ::testing::Test {
+class CliPaint : public testing::SlicingCliTest {
  protected:
-  void SetUp() override {
-    if (!testing::HavePrusaSlicer()) GTEST_SKIP() << "prusa-slicer is not installed";
-  }
-  std::string Slice(const std::string& model) {
-    const fs::path out = dir_ / (model + ".gcode");
-    testing::Slice(PaintData("data/models/" + model + ".stl"),
-                   PaintData("data/slicer/prusa-0.4mm.ini"), out);
-    return out.string();
-  }
   // `fusedep paint GCODE --color SOURCE -o OUT --nozzle NOZZLE` with the planner arguments given.
   testing::CliResult Paint(const std::string& gcode, const std::string& source, const fs::path& out,
                            const std::string& planners, const std::string& nozzle) const {
@@ -65,12 +56,6 @@ class CliPaint : public ::testing::Test {
                           Quote(PaintData(nozzle).string()),
                       Env());
   }
-  // One gamut table for every test of this file (a cache keyed by the materials' hash).
-  std::string Env() const {
-    return "FUSEDEP_CACHE_DIR=" +
-           Quote((fs::temp_directory_path() / "fusedep-paint-test-cache").string());
-  }
-  testing::TempDir dir_;
 };
 
 TEST_F(CliPaint, PaintsARealSliceAndTheGcodeReadsBack) {

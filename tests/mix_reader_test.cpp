@@ -16,7 +16,7 @@ namespace {
 
 // Feeds `text` line by line into an interpreter for 5 channels.
 MixInterpreter Interpret(const std::string& text, GcodeFlavor flavor = GcodeFlavor::kMarlin,
-                   int rrf_tool = 0) {
+                         int rrf_tool = 0) {
   MixInterpreter in({5, flavor, rrf_tool});
   std::istringstream s(text);
   std::string line;
@@ -93,7 +93,8 @@ TEST(MixReader, RevisionCountsChangesOfTheMixOnly) {
 
 TEST(MixReader, RrfToolsDrivesAndRatios) {
   // Tool 0 is config.g's mixing tool, drives 0..4 in material order; ratios that sum to 1.
-  ExpectMix(Interpret("M567 P0 E0.1:0.2:0.3:0.2:0.2\n", GcodeFlavor::kRrf), {0.1, 0.2, 0.3, 0.2, 0.2});
+  ExpectMix(Interpret("M567 P0 E0.1:0.2:0.3:0.2:0.2\n", GcodeFlavor::kRrf),
+            {0.1, 0.2, 0.3, 0.2, 0.2});
   EXPECT_FALSE(Interpret("T0\n", GcodeFlavor::kRrf).HasMix());  // its ratios are unknown
   // RRF does not normalise: ratios summing to 1.2 give the colour r / 1.2 and 1.2 x the flow.
   const MixInterpreter flow = Interpret("M567 P0 E0.2:0.2:0.2:0.2:0.4\n", GcodeFlavor::kRrf);
@@ -129,17 +130,20 @@ TEST(MixReader, ErrorsNameTheLine) {
       {"M163 S0 Pnan\n", "line 1: P word 'nan' is not a finite number"},
       {"M163 P1\n", "line 1: M163 needs S<channel> and P<factor>"},
       {"M163 S0 P0\nM164\n", "line 2: the mix is all zeros"},
-      {"M165 A1 I1\n", "line 1: mix factor I names channel 6, but the materials have 5 (letters ABCDH)"},
+      {"M165 A1 I1\n",
+       "line 1: mix factor I names channel 6, but the materials have 5 (letters ABCDH)"},
       {"G1 X1 A-0.5 B1\n", "line 1: mix factor A-0.5 is negative"},
       {"T5\n", "line 1: T5 selects virtual tool 5, which the file never defines"},
       {"T16\n", "line 1: T16 is not a tool (0 to 15"},
       {"M164 S16\n", "S16 is not a virtual tool in [0, 15]"},
       {"M166 S1 A0 Z0 B1 Z10\n", "line 1: M166 turns on a gradient mix"},
-      {"M165 A1\nM567 P0 E1:0:0:0:0\n", "line 2: M567 is RepRapFirmware's, but the file is read as Marlin"},
+      {"M165 A1\nM567 P0 E1:0:0:0:0\n",
+       "line 2: M567 is RepRapFirmware's, but the file is read as Marlin"},
       {"T3\n", "line 1: T3 selects tool 3, which is not defined (M563 P3", GcodeFlavor::kRrf},
       {"M567 P2 E1\n", "line 1: M567 P2 sets the mix of tool 2, which is not defined",
        GcodeFlavor::kRrf},
-      {"M567 P0 E0.5:0.5\n", "line 1: M567 gives 2 ratios for tool 0's 5 drives", GcodeFlavor::kRrf},
+      {"M567 P0 E0.5:0.5\n", "line 1: M567 gives 2 ratios for tool 0's 5 drives",
+       GcodeFlavor::kRrf},
       {"M567 P0 E0:0:0:0:0\n", "line 1: M567 ratios are all zero", GcodeFlavor::kRrf},
       {"M563 P1 D5\n", "line 1: M563 drive 5 is not one of the materials' drives 0 to 4",
        GcodeFlavor::kRrf},

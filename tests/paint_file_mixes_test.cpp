@@ -1,11 +1,10 @@
 // The mix in force per move and per equal-volume step of a mixed file (paint/file_mixes.h), on
 // small hand-written files whose volumes and mixes are worked out by hand.
-#include "paint/file_mixes.h"
-
 #include <gtest/gtest.h>
 
 #include <string>
 
+#include "paint/file_mixes.h"
 #include "paint/resample.h"
 #include "util/error.h"
 
@@ -54,8 +53,7 @@ TEST(PaintFileMixes, EachMoveGetsTheMixInForceAndStepsTheirVolumeMean) {
   const Mixtures u = StepMixes(tp, CumulativeVolume(tp, 1.0), 1.0, 3, m, uniform, &without);
   ASSERT_EQ(u.rows(), 3u);
   // Step 0: the default; step 1: A; step 2: half A, half B.
-  const double want[3][5] = {
-      {0.2, 0.2, 0.2, 0.2, 0.2}, {1, 0, 0, 0, 0}, {0.5, 0.5, 0, 0, 0}};
+  const double want[3][5] = {{0.2, 0.2, 0.2, 0.2, 0.2}, {1, 0, 0, 0, 0}, {0.5, 0.5, 0, 0, 0}};
   for (std::size_t t = 0; t < 3; ++t)
     for (std::size_t i = 0; i < 5; ++i) EXPECT_NEAR(u.row(t)[i], want[t][i], 1e-12) << t << i;
   EXPECT_EQ(without, 1);

@@ -1,8 +1,6 @@
 // Scoring a mixed file (paint/score.h) on hand-written files: the simulated chamber against the
 // closed-form solution of the volume model, and one set of mixes written in four dialects
 // (Marlin virtual tools, M165, G1 factors, RepRapFirmware tools) scoring the same.
-#include "paint/score.h"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -13,6 +11,7 @@
 
 #include "color/delta_e.h"
 #include "color/materials.h"
+#include "paint/score.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -57,8 +56,7 @@ std::vector<std::vector<double>> Rows(const std::string& csv) {
 TEST(PaintScore, ChamberFollowsTheClosedFormOfTheVolumeModel) {
   const Fixture f;
   // One seen wall of 10 mm^3 in pure yellow (channel C), set before it starts.
-  const ScoreResult r =
-      f.Score("M83\n;TYPE:External perimeter\nM165 C1\nG1 X50 E10\n");
+  const ScoreResult r = f.Score("M83\n;TYPE:External perimeter\nM165 C1\nG1 X50 E10\n");
   EXPECT_EQ(r.metrics["steps"], 100);
   EXPECT_EQ(r.metrics["nozzle"]["delay_steps"], 20);
   EXPECT_TRUE(r.metrics["de76_mean"].is_null());  // no colour source

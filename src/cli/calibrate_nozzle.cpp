@@ -36,13 +36,6 @@ struct FitArgs {
   std::string scan, layout, materials, output, report;
 };
 
-void MakeFolder(const fs::path& dir) {
-  std::error_code ignored;
-  fs::create_directories(dir, ignored);
-  if (!fs::is_directory(dir))
-    throw Error(fmt::format("{}: cannot create the output folder", dir.string()));
-}
-
 // The materials named on the command line, else the layout's own file, else the default.
 Materials PlateMaterials(const std::string& option, const PlateLayout& layout) {
   if (!option.empty()) return LoadMaterials(option);

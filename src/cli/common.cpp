@@ -31,6 +31,13 @@ CLI::Validator NonEmptyPath() {
       "PATH");
 }
 
+void MakeFolder(const std::filesystem::path& dir) {
+  std::error_code ignored;
+  std::filesystem::create_directories(dir, ignored);
+  if (!std::filesystem::is_directory(dir))
+    throw Error(fmt::format("{}: cannot create the output folder", dir.string()));
+}
+
 void AddCommonOptions(CLI::App* cmd, CommonOptions& o) {
   cmd->add_option("--materials", o.materials,
                   "Materials file (JSON); default: " + DefaultMaterialsPath().string());

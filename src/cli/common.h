@@ -3,6 +3,7 @@
 #pragma once
 #include <CLI/CLI.hpp>
 #include <chrono>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <string>
@@ -28,6 +29,9 @@ using run::LoadTargetImage;
 // empty -o would write into the working directory).
 CLI::Validator PixelSize();
 CLI::Validator NonEmptyPath();
+
+// Creates an output folder (and its parents); throws Error naming it when that fails.
+void MakeFolder(const std::filesystem::path& dir);
 
 // Adds --materials, --cache-dir, --threads and --lut-grid to a subcommand.
 void AddCommonOptions(CLI::App* cmd, CommonOptions& options);

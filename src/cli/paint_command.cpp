@@ -80,10 +80,7 @@ void RunPaint(const PaintArgs& a) {
   bars.Finish();
 
   const fs::path dir = a.output;
-  std::error_code ignored;
-  fs::create_directories(dir, ignored);
-  if (!fs::is_directory(dir))
-    throw Error(fmt::format("{}: cannot create the output folder", dir.string()));
+  MakeFolder(dir);
   WriteFileAtomically(dir / "painted.gcode", r.gcode);
   SavePng(dir / "preview.png", r.preview);
   WriteFileAtomically(dir / "layers.svg", r.plot_svg);

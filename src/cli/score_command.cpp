@@ -67,26 +67,24 @@ void RunScore(const ScoreArgs& a) {
   r.metrics["color"] = a.color.empty() ? nlohmann::json(nullptr) : nlohmann::json(a.color);
 
   const fs::path dir = a.output;
-  std::error_code ignored;
-  fs::create_directories(dir, ignored);
-  if (!fs::is_directory(dir))
-    throw Error(fmt::format("{}: cannot create the output folder", dir.string()));
+  MakeFolder(dir);
   SavePng(dir / "preview.png", r.preview);
   WriteFileAtomically(dir / "layers.svg", r.plot_svg);
   WriteFileAtomically(dir / "deposit.csv", r.deposit_csv);
   WriteFileAtomically(dir / "metrics.json", DumpJson(r.metrics, 2) + "\n");
   const auto& c = r.metrics.at("commanded");
-  std::string line = fmt::format("{}: {} mix commands ({}), {} steps", a.gcode,
-                                 r.metrics.value("flavor", ""), r.metrics.value("mix_commands", ""),
-                                 r.metrics.value("steps", 0));
+  std::string line =
+      fmt::format("{}: {} mix commands ({}), {} steps", a.gcode, r.metrics.value("flavor", ""),
+                  r.metrics.value("mix_commands", ""), r.metrics.value("steps", 0));
   if (source)
-    line += fmt::format("; visible DeltaE76 against the colour source mean {:.2f} (median {:.2f}, "
-                        "p95 {:.2f}), DeltaE2000 mean {:.2f}",
-                        r.metrics.value("de76_mean", 0.0), r.metrics.value("de76_median", 0.0),
-                        r.metrics.value("de76_p95", 0.0), r.metrics.value("de2000_mean", 0.0));
-  line += fmt::format("; against its own commanded mixes mean {:.2f} (median {:.2f}, p95 {:.2f})",
-                      c.value("de76_mean", 0.0), c.value("de76_median", 0.0),
-                      c.value("de76_p95", 0.0));
+    line += fmt::format(
+        "; visible DeltaE76 against the colour source mean {:.2f} (median {:.2f}, "
+        "p95 {:.2f}), DeltaE2000 mean {:.2f}",
+        r.metrics.value("de76_mean", 0.0), r.metrics.value("de76_median", 0.0),
+        r.metrics.value("de76_p95", 0.0), r.metrics.value("de2000_mean", 0.0));
+  line +=
+      fmt::format("; against its own commanded mixes mean {:.2f} (median {:.2f}, p95 {:.2f})",
+                  c.value("de76_mean", 0.0), c.value("de76_median", 0.0), c.value("de76_p95", 0.0));
   std::printf("%s\n", line.c_str());
 }
 

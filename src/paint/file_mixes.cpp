@@ -57,7 +57,8 @@ Toolpath ScaleDeposits(const Toolpath& path, const FileMixes& mixes) {
   scaled.layer_z = path.layer_z;
   scaled.relative_e = path.relative_e;
   for (std::size_t k = 0; k < scaled.moves.size(); ++k)
-    if (mixes.move[k] >= 0) scaled.moves[k].deposit *= mixes.flow[static_cast<std::size_t>(mixes.move[k])];
+    if (mixes.move[k] >= 0)
+      scaled.moves[k].deposit *= mixes.flow[static_cast<std::size_t>(mixes.move[k])];
   return scaled;
 }
 
@@ -66,7 +67,8 @@ Mixtures StepMixes(const Toolpath& path, const std::vector<double>& cumulative, 
                    std::int64_t* steps_without_mix) {
   const auto n = static_cast<std::size_t>(mixes.mixes.materials);
   if (default_mix.size() != n)
-    throw Error(fmt::format("score: a default mixture of {} for {} materials", default_mix.size(), n));
+    throw Error(
+        fmt::format("score: a default mixture of {} for {} materials", default_mix.size(), n));
   const auto t_count = static_cast<std::size_t>(steps);
   Mixtures u(t_count, static_cast<int>(n));
   std::vector<double> volume(t_count, 0.0);

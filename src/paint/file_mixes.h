@@ -23,9 +23,9 @@ namespace fusedep {
 
 struct FileMixOptions {
   int channels = 0;
-  std::optional<GcodeFlavor> flavor;          // empty: the file's (DetectMixFlavor), else fallback
+  std::optional<GcodeFlavor> flavor;  // empty: the file's (DetectMixFlavor), else fallback
   GcodeFlavor fallback = GcodeFlavor::kMarlin;  // for files whose only mix commands are T-codes
-  int rrf_tool = 0;                           // MixReaderOptions::rrf_tool
+  int rrf_tool = 0;                             // MixReaderOptions::rrf_tool
 };
 
 struct FileMixes {

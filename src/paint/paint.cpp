@@ -95,9 +95,25 @@ double PrintSeconds(const Toolpath& path) {
 }
 
 nlohmann::json VisibleErrorJson(const PaintScore& s) {
-  return {{"de76_mean", FiniteOrNull(s.de76_mean)},       {"de76_median", FiniteOrNull(s.de76_median)},
-          {"de76_p95", FiniteOrNull(s.de76_p95)},         {"de2000_mean", FiniteOrNull(s.de2000_mean)},
-          {"de2000_median", FiniteOrNull(s.de2000_median)}, {"de2000_p95", FiniteOrNull(s.de2000_p95)}};
+  return {{"de76_mean", FiniteOrNull(s.de76_mean)},
+          {"de76_median", FiniteOrNull(s.de76_median)},
+          {"de76_p95", FiniteOrNull(s.de76_p95)},
+          {"de2000_mean", FiniteOrNull(s.de2000_mean)},
+          {"de2000_median", FiniteOrNull(s.de2000_median)},
+          {"de2000_p95", FiniteOrNull(s.de2000_p95)}};
+}
+
+void AddStepFields(nlohmann::json& j, const PaintSteps& steps, const VolumeNozzle& nozzle,
+                   const NozzleParams& step_nozzle) {
+  j["visible_steps"] =
+      std::count_if(steps.weight.begin(), steps.weight.end(), [](float w) { return w > 0; });
+  j["steps"] = steps.count;
+  j["step_volume_mm3"] = steps.step_volume;
+  j["nozzle"] = {{"name", nozzle.name},
+                 {"mixing_volume_mm3", nozzle.mixing_volume},
+                 {"dead_volume_mm3", nozzle.dead_volume},
+                 {"xi", step_nozzle.xi},
+                 {"delay_steps", step_nozzle.delay}};
 }
 
 Job MakePaintJob(const PaintSteps& steps, std::vector<float> target_lab, Mixtures inverse,
@@ -211,21 +227,11 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   const auto view = source.View();
   r.preview = RenderPreview(path, steps, {view, kObliqueView},
                             {&target_srgb, &scores[0].deposit_srgb}, settings.preview_px);
-  LabelColumns(r.preview, settings.preview_px,
-               {"target", "simulated deposit (" + settings.planner + ")"});
   r.plot_svg = LayerPlotSvg(scores);
 
   nlohmann::json& j = r.metrics;
   j = ScoreJson(scores[0]);
-  j["visible_steps"] =
-      std::count_if(steps.weight.begin(), steps.weight.end(), [](float w) { return w > 0; });
-  j["steps"] = steps.count;
-  j["step_volume_mm3"] = settings.step_volume;
-  j["nozzle"] = {{"name", nozzle.name},
-                 {"mixing_volume_mm3", nozzle.mixing_volume},
-                 {"dead_volume_mm3", nozzle.dead_volume},
-                 {"xi", step_nozzle.xi},
-                 {"delay_steps", step_nozzle.delay}};
+  AddStepFields(j, steps, nozzle, step_nozzle);
   j["moves"] = path.moves.size();
   j["moves_split"] = stats.moves_split;
   j["moves_added"] = stats.moves_added;
@@ -238,10 +244,10 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   j["layers"] = layers;
   // What the written file feeds: each step's run mix (merged, rounded); `fusedep score` of
   // painted.gcode reproduces these figures (docs/score.md).
-  const PaintScore written =
-      ScorePlan(job, steps,
-                WrittenMixes(scores[0].commands, settings.merge_tolerance, settings.dialect.decimals),
-                settings.planner, layers);
+  const PaintScore written = ScorePlan(
+      job, steps,
+      WrittenMixes(scores[0].commands, settings.merge_tolerance, settings.dialect.decimals),
+      settings.planner, layers);
   j["written"] = VisibleErrorJson(written);
   nlohmann::json base = nlohmann::json::array();
   for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));

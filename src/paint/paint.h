@@ -61,6 +61,11 @@ PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
 // de2000_mean, de2000_median, de2000_p95 (null where not finite).
 nlohmann::json VisibleErrorJson(const PaintScore& score);
 
+// Adds the fields of the steps and the nozzle that paint's and score's metrics.json share: steps,
+// visible_steps, step_volume_mm3 and nozzle (name, volumes, per-step xi and delay_steps).
+void AddStepFields(nlohmann::json& metrics, const PaintSteps& steps, const VolumeNozzle& nozzle,
+                   const NozzleParams& step_nozzle);
+
 // The preview's second view: from the front-left, above (towards the viewer).
 inline constexpr std::array<double, 3> kObliqueView = {-0.6, -0.8, 0.55};
 // Path length over feed rate, every move (s).

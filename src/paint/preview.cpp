@@ -113,12 +113,21 @@ Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
   return img;
 }
 
-void LabelColumns(Image& image, int panel, const std::vector<std::string>& labels) {
+Image WithColumnLabels(const Image& image, int panel, const std::vector<std::string>& labels) {
   constexpr int kMargin = 4;
+  const int strip = TextHeight(2) + 2 * kMargin;
+  Image out;
+  out.width = image.width;
+  out.height = image.height + strip;
+  out.rgb.assign(out.Pixels() * 3, 255);
+  std::copy(image.rgb.begin(), image.rgb.end(),
+            out.rgb.begin() + static_cast<std::ptrdiff_t>(strip) * out.width * 3);
   for (std::size_t c = 0; c < labels.size(); ++c) {
     const int scale = TextWidth(labels[c], 2) <= panel - 2 * kMargin ? 2 : 1;
-    DrawText(image, static_cast<int>(c) * panel + kMargin, kMargin, labels[c], scale, {0, 0, 0});
+    DrawText(out, static_cast<int>(c) * panel + kMargin,
+             kMargin + TextHeight(2) - TextHeight(scale), labels[c], scale, {0, 0, 0});
   }
+  return out;
 }
 
 }  // namespace fusedep

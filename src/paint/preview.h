@@ -23,8 +23,8 @@ Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
                     const std::vector<std::array<double, 3>>& views,
                     const std::vector<const std::vector<float>*>& colors, int panel);
 
-// Writes each column's label in black at the top left of its first panel (eval's figure font,
-// larger where it fits), over the background margin the camera leaves above the object.
-void LabelColumns(Image& image, int panel, const std::vector<std::string>& labels);
+// The picture with a white strip on top holding each column's label, in black at the left of its
+// column (eval's figure font, at twice its size where that fits the panel).
+Image WithColumnLabels(const Image& image, int panel, const std::vector<std::string>& labels);
 
 }  // namespace fusedep

@@ -75,16 +75,8 @@ nlohmann::json Metrics(const Toolpath& path, const PaintSteps& steps, const File
   j["mix_commands"] = MixCommandNames(mixes.seen);
   j["mix_lines"] = mixes.mix_lines;
   j["mix_changes"] = mixes.flow.size();
-  j["steps"] = steps.count;
-  j["visible_steps"] =
-      std::count_if(steps.weight.begin(), steps.weight.end(), [](float w) { return w > 0; });
+  AddStepFields(j, steps, nozzle, step_nozzle);
   j["steps_without_mix"] = steps_without_mix;
-  j["step_volume_mm3"] = steps.step_volume;
-  j["nozzle"] = {{"name", nozzle.name},
-                 {"mixing_volume_mm3", nozzle.mixing_volume},
-                 {"dead_volume_mm3", nozzle.dead_volume},
-                 {"xi", step_nozzle.xi},
-                 {"delay_steps", step_nozzle.delay}};
   j["moves"] = path.moves.size();
   j["layers"] = layers;
   std::vector<double> filament(names.size(), 0.0);
@@ -92,11 +84,11 @@ nlohmann::json Metrics(const Toolpath& path, const PaintSteps& steps, const File
   for (std::size_t k = 0; k < path.moves.size(); ++k) {
     const std::int32_t r = mixes.move[k];
     for (std::size_t i = 0; i < n; ++i)
-      filament[i] += path.moves[k].deposit *
-                     (r >= 0 ? mixes.mixes.row(static_cast<std::size_t>(r))[i]
-                             : (step_nozzle.default_mixture.empty()
-                                    ? 1.0 / static_cast<double>(n)
-                                    : step_nozzle.default_mixture[i]));
+      filament[i] +=
+          path.moves[k].deposit *
+          (r >= 0 ? mixes.mixes.row(static_cast<std::size_t>(r))[i]
+                  : (step_nozzle.default_mixture.empty() ? 1.0 / static_cast<double>(n)
+                                                         : step_nozzle.default_mixture[i]));
   }
   nlohmann::json f = nlohmann::json::object();
   for (std::size_t i = 0; i < n; ++i) f[names[i]] = filament[i];
@@ -171,8 +163,9 @@ ScoreResult ScoreGcode(const Toolpath& path_in, const ColorSource* source, const
   columns.push_back(&commanded.deposit_srgb);
   labels.push_back("simulated deposit");
   const std::array<double, 3> view = source ? source->View() : none.View();
-  r.preview = RenderPreview(path, steps, {view, kObliqueView}, columns, settings.preview_px);
-  LabelColumns(r.preview, settings.preview_px, labels);
+  r.preview = WithColumnLabels(
+      RenderPreview(path, steps, {view, kObliqueView}, columns, settings.preview_px),
+      settings.preview_px, labels);
   auto line = [](const PaintScore& s) {  // what the plot draws of a score
     PaintScore p;
     p.planner = s.planner;
@@ -185,8 +178,8 @@ ScoreResult ScoreGcode(const Toolpath& path_in, const ColorSource* source, const
   plotted.push_back(line(commanded));
   r.plot_svg = LayerPlotSvg(plotted);
   const Mixtures chamber = NozzleForward(step_nozzle, u);
-  r.deposit_csv = DepositCsv(steps, u, chamber, names, commanded,
-                             from_source ? &*from_source : nullptr);
+  r.deposit_csv =
+      DepositCsv(steps, u, chamber, names, commanded, from_source ? &*from_source : nullptr);
   r.metrics = Metrics(path, steps, mixes, names, nozzle, step_nozzle, commanded,
                       from_source ? &*from_source : nullptr, without, layers);
   r.metrics["seconds"] = SecondsSince(started);

@@ -27,17 +27,17 @@ namespace fusedep {
 struct ScoreSettings {
   Visibility visibility = DefaultVisibility();
   double step_volume = 0;  // as PaintSettings::step_volume (0: the same default as paint)
-  std::optional<GcodeFlavor> flavor;            // empty: the file's mix commands say
+  std::optional<GcodeFlavor> flavor;                   // empty: the file's mix commands say
   GcodeFlavor fallback_flavor = GcodeFlavor::kMarlin;  // for files with T-codes only
-  int rrf_tool = 0;                             // the mixing tool config.g defines (RRF)
-  double filament_diameter = 1.75;              // mm
+  int rrf_tool = 0;                                    // the mixing tool config.g defines (RRF)
+  double filament_diameter = 1.75;                     // mm
   int preview_px = 360;
   int threads = 0;
 };
 
 struct ScoreResult {
-  Image preview;        // columns: target (with a source), commanded, deposit; rows: two views
-  std::string plot_svg;  // per-layer visible CIEDE76 against the source and the commands
+  Image preview;            // columns: target (with a source), commanded, deposit; rows: two views
+  std::string plot_svg;     // per-layer visible CIEDE76 against the source and the commands
   std::string deposit_csv;  // one row per step (docs/score.md)
   nlohmann::json metrics;
 };

@@ -72,7 +72,7 @@ bool IsMarlinMixLetter(char c) {
 
 std::string MixCommandNames(unsigned kinds) {
   static constexpr std::pair<unsigned, const char*> kNames[] = {
-      {kMixM163, "M163"}, {kMixM164, "M164"}, {kMixM165, "M165"},        {kMixG1, "G1 factors"},
+      {kMixM163, "M163"}, {kMixM164, "M164"}, {kMixM165, "M165"}, {kMixG1, "G1 factors"},
       {kMixT, "T"},       {kMixM563, "M563"}, {kMixM567, "M567"}};
   std::string out;
   for (const auto& [bit, name] : kNames)
@@ -201,32 +201,39 @@ void MixInterpreter::Feed(std::string_view text, std::int64_t line) {
       continue;
     }
     std::size_t j = i + 1;
-    while (j < rest.size() && (std::isdigit(static_cast<unsigned char>(rest[j])) ||
-                               rest[j] == '.' || rest[j] == '-' || rest[j] == '+' || rest[j] == ':'))
+    while (j < rest.size() &&
+           (std::isdigit(static_cast<unsigned char>(rest[j])) || rest[j] == '.' || rest[j] == '-' ||
+            rest[j] == '+' || rest[j] == ':'))
       ++j;
     if (j == i + 1)  // no number: the letters that follow are the word's (bad) value, "Pnan"
       while (j < rest.size() && std::isalnum(static_cast<unsigned char>(rest[j]))) ++j;
     words_.push_back({Upper(c), rest.substr(i + 1, j - i - 1)});
     i = j;
   }
-  if (rrf)
-    Rrf(letter, code, line);
-  else
-    Marlin(letter, code, line);
-}
-
-void MixInterpreter::Marlin(char letter, int code, std::int64_t line) {
-  const int n = options_.channels;
-  if (letter == 'M' && (code == 563 || code == 567))
-    throw Error(fmt::format(
-        "G-code line {}: M{} is RepRapFirmware's, but the file is read as Marlin (it holds "
-        "Marlin mix commands, or the flavour says so)",
-        line, code));
   if (letter == 'T') {
     seen_ |= kMixT;
     ++mix_lines_;
     Select(code, line);
-  } else if (letter == 'G') {
+  } else if (rrf && letter == 'M' && code >= 163 && code <= 166) {
+    throw Error(fmt::format(
+        "G-code line {}: M{} is Marlin's, but the file is read as RepRapFirmware (it holds M563 "
+        "or M567, or the flavour says so)",
+        line, code));
+  } else if (!rrf && letter == 'M' && (code == 563 || code == 567)) {
+    throw Error(fmt::format(
+        "G-code line {}: M{} is RepRapFirmware's, but the file is read as Marlin (it holds "
+        "Marlin mix commands, or the flavour says so)",
+        line, code));
+  } else if (rrf) {
+    Rrf(code, line);
+  } else {
+    Marlin(letter, code, line);
+  }
+}
+
+void MixInterpreter::Marlin(char letter, int code, std::int64_t line) {
+  const int n = options_.channels;
+  if (letter == 'G') {
     if (MarlinFactors(line)) {
       seen_ |= kMixG1;
       ++mix_lines_;
@@ -274,7 +281,8 @@ bool MixInterpreter::MarlinFactors(std::int64_t line) {
     if (!any) std::fill(collector_.begin(), collector_.end(), 0.0);
     any = true;
     const double v = Number(w, line);
-    if (v < 0) throw Error(fmt::format("G-code line {}: mix factor {}{} is negative", line, w.letter, v));
+    if (v < 0)
+      throw Error(fmt::format("G-code line {}: mix factor {}{} is negative", line, w.letter, v));
     collector_[k] = v;
   }
   if (any) MarlinCommit(active_, collector_, line);
@@ -298,19 +306,8 @@ void MixInterpreter::MarlinCommit(int tool, const std::vector<double>& collector
   }
 }
 
-void MixInterpreter::Rrf(char letter, int code, std::int64_t line) {
+void MixInterpreter::Rrf(int code, std::int64_t line) {
   const int n = options_.channels;
-  if (letter == 'M' && code >= 163 && code <= 166)
-    throw Error(fmt::format(
-        "G-code line {}: M{} is Marlin's, but the file is read as RepRapFirmware (it holds M563 "
-        "or M567, or the flavour says so)",
-        line, code));
-  if (letter == 'T') {
-    seen_ |= kMixT;
-    ++mix_lines_;
-    Select(code, line);
-    return;
-  }
   const Word* p = Find('P');
   if (!p && code == 563) return;  // M563 without P reports the tools; it changes nothing
   if (!p) throw Error(fmt::format("G-code line {}: M{} needs P<tool>", line, code));
@@ -330,9 +327,9 @@ void MixInterpreter::Rrf(char letter, int code, std::int64_t line) {
     std::vector<int> drives;
     for (double v : List(*d, line)) {
       if (v != std::floor(v) || v < 0 || v >= n)
-        throw Error(fmt::format(
-            "G-code line {}: M563 drive {} is not one of the materials' drives 0 to {}", line, v,
-            n - 1));
+        throw Error(
+            fmt::format("G-code line {}: M563 drive {} is not one of the materials' drives 0 to {}",
+                        line, v, n - 1));
       if (std::find(drives.begin(), drives.end(), static_cast<int>(v)) != drives.end())
         throw Error(fmt::format("G-code line {}: M563 names drive {} twice", line, v));
       drives.push_back(static_cast<int>(v));

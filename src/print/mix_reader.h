@@ -96,15 +96,15 @@ class MixInterpreter {
   struct Tool {
     bool defined = false;
     bool has_mix = false;
-    std::vector<int> drives;      // RRF: the tool's drives, in the order of its ratios
-    std::vector<double> ratios;   // RRF: as given (Marlin: the normalised mix)
+    std::vector<int> drives;     // RRF: the tool's drives, in the order of its ratios
+    std::vector<double> ratios;  // RRF: as given (Marlin: the normalised mix)
   };
   struct Word {
     char letter;
     std::string_view value;
   };
-  void Marlin(char letter, int code, std::int64_t line);
-  void Rrf(char letter, int code, std::int64_t line);
+  void Marlin(char letter, int code, std::int64_t line);  // G0/G1 and M163..M166
+  void Rrf(int code, std::int64_t line);                  // M563 and M567
   void MarlinCommit(int tool, const std::vector<double>& collector, std::int64_t line);
   bool MarlinFactors(std::int64_t line);  // M165 / G1 letters; false when none
   void Select(int tool, std::int64_t line);

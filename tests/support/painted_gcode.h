@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "support/gcode_reader.h"
+#include "support/temp_dir.h"
 
 namespace fusedep::testing {
 
@@ -207,5 +208,27 @@ inline std::string Slice(const std::filesystem::path& stl, const std::filesystem
 inline std::filesystem::path PaintData(const std::string& rel) {
   return std::filesystem::path(FUSEDEP_SOURCE_DIR) / rel;
 }
+
+// The fixture of the command-line tests on PrusaSlicer slices of the bundled meshes: skipped
+// when prusa-slicer is not installed, a temporary folder, and one gamut-table cache shared by
+// every such test (the cache is keyed by the materials' hash).
+class SlicingCliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!HavePrusaSlicer()) GTEST_SKIP() << "prusa-slicer is not installed";
+  }
+  // data/models/MODEL.stl sliced with data/slicer/prusa-0.4mm.ini into the folder.
+  std::string Slice(const std::string& model) {
+    const std::filesystem::path out = dir_ / (model + ".gcode");
+    testing::Slice(PaintData("data/models/" + model + ".stl"),
+                   PaintData("data/slicer/prusa-0.4mm.ini"), out);
+    return out.string();
+  }
+  std::string Env() const {
+    return "FUSEDEP_CACHE_DIR='" +
+           (std::filesystem::temp_directory_path() / "fusedep-paint-test-cache").string() + "'";
+  }
+  TempDir dir_;
+};
 
 }  // namespace fusedep::testing
