@@ -31,6 +31,7 @@ struct PaintArgs {
   double step_volume = 0;
   double merge_tolerance = -1;
   int preview_px = 360;
+  bool no_start_purge = false;
   ControllerOptions controller_options;
   CommonOptions common;
 };
@@ -90,6 +91,12 @@ void RunPaint(const PaintArgs& a) {
   s.filament_diameter = printer.filament_diameter;
   s.preview_px = a.preview_px;
   s.threads = a.common.threads;
+  s.start_purge.enabled = !a.no_start_purge;
+  s.start_purge.line_width = printer.line_width;
+  s.start_purge.layer_height = printer.layer_height;
+  s.start_purge.travel_feed = printer.travel_speed * 60.0;
+  s.start_purge.lift = printer.travel_lift;
+  s.start_purge.bed_size = printer.bed_size;
   for (const std::string& p : [&] {
          auto all = s.baselines;
          all.push_back(s.planner);
@@ -118,6 +125,11 @@ void RunPaint(const PaintArgs& a) {
       r.metrics.value("de76_mean", 0.0), r.metrics.value("de76_p95", 0.0),
       r.metrics.value("de2000_mean", 0.0), static_cast<long long>(r.metrics.value("steps", 0)),
       static_cast<long long>(r.metrics.value("moves_added", 0)));
+  const auto& purge = r.metrics.at("start_purge");
+  if (purge.value("added_volume_mm3", 0.0) > 0)
+    std::printf("  start purge: %.1f mm^3 added (the hidden lead-in held %.1f of %.1f mm^3)\n",
+                purge.value("added_volume_mm3", 0.0), purge.value("hidden_volume_mm3", 0.0),
+                purge.value("needed_volume_mm3", 0.0));
   for (const auto& b : r.metrics.at("baselines"))
     std::printf("  %s: visible DeltaE76 mean %.2f (p95 %.2f), DeltaE2000 mean %.2f\n",
                 b.value("planner", "").c_str(), b.value("de76_mean", 0.0), b.value("de76_p95", 0.0),
@@ -161,6 +173,9 @@ void RegisterPaintCommand(CLI::App& app) {
       ->check(CLI::Range(0.0, 0.999));
   cmd->add_option("--preview-size", args->preview_px, "Side of one preview panel, px")
       ->check(CLI::Range(32, 4096));
+  cmd->add_flag("--no-start-purge", args->no_start_purge,
+                "Add no purge line when the hidden lead-in (skirt, brim, purge lines, inner walls "
+                "before the first visible wall) is shorter than the nozzle's lag (docs/paint.md)");
   AddControllerOptions(cmd, args->controller_options);
   AddCommonOptions(cmd, args->common);
   cmd->callback([args] {

@@ -62,12 +62,28 @@ double PrintSeconds(const Toolpath& path) {
 }
 
 nlohmann::json ScoreJson(const PaintScore& s) {
+  nlohmann::json layers = nlohmann::json::array();
+  for (double v : s.layer_de76) layers.push_back(FiniteOrNull(v));
   return {{"planner", s.planner},
           {"de76_mean", FiniteOrNull(s.de76_mean)},
           {"de76_p95", FiniteOrNull(s.de76_p95)},
           {"de2000_mean", FiniteOrNull(s.de2000_mean)},
           {"de2000_p95", FiniteOrNull(s.de2000_p95)},
+          {"layer_de76", std::move(layers)},
           {"plan_seconds", s.plan_seconds}};
+}
+
+nlohmann::json PurgeJson(const StartPurge& p, bool enabled) {
+  nlohmann::json j = {{"enabled", enabled},
+                      {"hidden_volume_mm3", p.hidden_volume},
+                      {"needed_volume_mm3", p.needed_volume},
+                      {"added_volume_mm3", p.added_volume}};
+  if (p.before_line >= 0) {
+    j["rows"] = p.rows;
+    j["x_mm"] = {p.x0, p.x1};
+    j["y_mm"] = {p.y0, p.y1};
+  }
+  return j;
 }
 
 std::string Header(const std::vector<std::string>& names, const VolumeNozzle& nozzle,
@@ -143,10 +159,16 @@ PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
   return s;
 }
 
-PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
+PaintResult Paint(const Toolpath& original, const ColorSource& source, const GamutMap& gamut,
                   const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
                   const PaintSettings& settings_in, const PaintProgressFn& progress) {
   const auto started = Clock::now();
+  StartPurgeOptions purge_options = settings_in.start_purge;
+  purge_options.filament_diameter = settings_in.filament_diameter;
+  const StartPurge purge = PlanStartPurge(original, settings_in.visibility, nozzle, purge_options);
+  Toolpath purged;
+  if (purge.before_line >= 0) purged = ReadToolpath(WithStartPurge(original, purge));
+  const Toolpath& path = purge.before_line >= 0 ? purged : original;
   auto report = [&](const std::string& stage, double f) {
     if (progress) progress(stage, f);
   };
@@ -221,6 +243,7 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   j["filament_mm"] = filament;
   j["print_seconds"] = PrintSeconds(path);
   j["layers"] = layers;
+  j["start_purge"] = PurgeJson(purge, purge_options.enabled);
   nlohmann::json base = nlohmann::json::array();
   for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
   j["baselines"] = base;

@@ -14,6 +14,7 @@
 #include "paint/nozzle_units.h"
 #include "paint/paint_writer.h"
 #include "paint/resample.h"
+#include "paint/start_purge.h"
 #include "paint/toolpath.h"
 #include "paint/visibility.h"
 
@@ -30,6 +31,9 @@ struct PaintSettings {
   double filament_diameter = 1.75;  // mm
   int preview_px = 360;             // side of one preview panel
   int threads = 0;
+  // The planned start (start_purge.h): a purge line where the hidden lead-in is too short.
+  // Its filament diameter is `filament_diameter` above.
+  StartPurgeOptions start_purge;
 };
 
 // The planner's job for resampled steps: targets (T x 3 CIELAB), inverses (T x N) and the steps'
@@ -59,7 +63,9 @@ struct PaintResult {
 
 using PaintProgressFn = std::function<void(const std::string& stage, double fraction)>;
 
-// The whole pipeline. Throws Error for bad settings or input.
+// The whole pipeline: the start purge (start_purge.h) is planned first and, when one is added,
+// the rest runs on the file with it, so it is resampled, planned (hidden: weight 0), written
+// and previewed like the slicer's own lines. Throws Error for bad settings or input.
 PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
                   const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
                   const PaintSettings& settings, const PaintProgressFn& progress = {});
