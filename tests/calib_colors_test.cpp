@@ -261,6 +261,67 @@ TEST(SwatchChart, MixturesAreSinglesPairsAndTriples) {
   EXPECT_THROW(ChartMixtures(9, true), Error);
 }
 
+// Finer levels: pairs at k/L, exact fractions, and the automatic levels determine the fit for
+// every input count (each 5-fold training set holds at least 6 n - 3 swatches).
+TEST(SwatchChart, LevelsPerPairAndAutomaticLevelsDetermineTheFit) {
+  const auto eighths = ChartMixtures(2, true, 8);
+  ASSERT_EQ(eighths.size(), 2u + 7u);
+  for (int k = 1; k <= 7; ++k) {  // after the two pure ones: 7/8, 6/8, ... 1/8 of the first
+    EXPECT_DOUBLE_EQ(eighths[1 + k][0], (8 - k) / 8.0);
+    EXPECT_DOUBLE_EQ(eighths[1 + k][1], k / 8.0);
+  }
+  EXPECT_EQ(ChartMixtures(5, true), ChartMixtures(5, true, 4));  // quarters, as before
+  EXPECT_THROW(ChartMixtures(3, true, 1), Error);
+  // Hand-counted: n + C(n,2) (L - 1) + C(n,3); training set = count - ceil(count / 5).
+  //   n 2: L 16, 2 + 15 = 17, 17 - 4 = 13 >= 9 (L 10: 11 - 3 = 8 < 9)
+  //   n 3: L 8, 3 + 21 + 1 = 25, 20 >= 15 (L 5: 16 - 4 = 12 < 15)
+  //   n 4: L 5, 4 + 24 + 4 = 32, 25 >= 21 (L 4: 26 - 6 = 20 < 21)
+  //   n 5: L 4, 5 + 30 + 10 = 45, 36 >= 27
+  const int want_levels[] = {16, 8, 5, 4, 4, 4, 4}, want_count[] = {17, 25, 32, 45, 71, 105, 148};
+  for (int n = 2; n <= 8; ++n) {
+    SCOPED_TRACE(n);
+    const int levels = AutoLevels(n, true);
+    EXPECT_EQ(levels, want_levels[n - 2]);
+    const int count = ChartSwatchCount(n, true, levels);
+    EXPECT_EQ(count, want_count[n - 2]);
+    EXPECT_EQ(static_cast<int>(ChartMixtures(n, true, levels).size()), count);
+    EXPECT_TRUE(ChartDetermined(count, n, kDefaultColorFolds));
+    EXPECT_GE(count, ColorFitParameters(n));
+  }
+  EXPECT_FALSE(ChartDetermined(ChartSwatchCount(2, true, 4), 2, 5));  // 5 swatches, 9 parameters
+  EXPECT_FALSE(ChartDetermined(ChartSwatchCount(4, true, 4), 4, 5));
+  // The chart lays out the automatic levels.
+  const Materials cmy = Cmy();
+  const SwatchChart chart =
+      LayOutSwatchChart(cmy, LoadPrinter(DataFile("printers/mixing-5.json")), {});
+  EXPECT_EQ(chart.levels, 8);
+  EXPECT_EQ(chart.swatches.size(), 25u);
+}
+
+// The two-input hotend's chart: at quarters (5 swatches for 9 parameters) the cross-validated fit
+// is worse than the unfitted start; the automatic sixteenths are determined and beat it, on
+// synthetic swatches of a known two-constant model (sigma 0.3).
+TEST(ColorFit, TwoInputChartIsDeterminedAndCrossValidatesBetterThanItsStart) {
+  const Materials def = LoadMaterials(DefaultMaterialsPath());
+  const std::vector<color::Vec3<double>> base{def.items[0].reflectance, def.items[1].reflectance};
+  for (std::uint64_t seed : {1u, 3u}) {
+    SCOPED_TRACE(seed);
+    const testing::SyntheticTruth t = testing::MakeSyntheticTruth({"cyan", "magenta"}, base, seed);
+    const int levels = AutoLevels(2, true);
+    const auto mixtures = ChartMixtures(2, true, levels);
+    ASSERT_TRUE(ChartDetermined(static_cast<int>(mixtures.size()), 2, 5));
+    const CrossValidation cv =
+        CrossValidate(t.start, MeasureSwatches(t.truth, mixtures, 0.3, seed + 100), 5, 1, {});
+    EXPECT_LT(cv.fitted.mean, cv.start.mean);
+    EXPECT_LT(cv.fitted.median, 0.2 * cv.start.median);
+    EXPECT_LT(cv.fitted.median, 1.0);
+    // Measured at quarters: mean 13.67 against 4.55 (seed 1), 5.24 against 3.22 (seed 3).
+    const CrossValidation quarters = CrossValidate(
+        t.start, MeasureSwatches(t.truth, ChartMixtures(2, true, 4), 0.3, seed + 100), 5, 1, {});
+    EXPECT_GT(quarters.fitted.mean, quarters.start.mean);
+  }
+}
+
 // Reads the chart's G-code back as firmware runs it, in every flavour: each extruding move lies
 // inside exactly one square of the layout, carries that swatch's mix, and every square's layers
 // are filled edge to edge at their heights.

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "calib/swatch_chart.h"
 #include "calib/swatches_csv.h"
 #include "color/delta_e.h"
 #include "color/kubelka_munk.h"
@@ -141,6 +142,50 @@ TEST_F(CliCalibrateColors, FitsCrossValidatesPredictsAndReports) {
     EXPECT_TRUE(fs::is_regular_file(dir_ / "report" / f)) << f;
   EXPECT_EQ(nlohmann::json::parse(Slurp(dir_ / "report" / "report.json"))["per_swatch"].size(),
             45u);
+}
+
+// A two-input chart: the default one (sixteenths, 17 swatches) is determined; at quarters (5
+// swatches for 9 parameters) the fit cross-validates worse than its start and is refused unless
+// asked for.
+TEST_F(CliCalibrateColors, RefusesAFitWorseThanItsStartUnlessAsked) {
+  const Materials def = LoadMaterials(DefaultMaterialsPath());
+  const testing::SyntheticTruth t = testing::MakeSyntheticTruth(
+      {"cyan", "magenta"}, {def.items[0].reflectance, def.items[1].reflectance}, 1);
+  Write(dir_ / "two.json", t.start_json);
+  auto r = RunFusedep("calibrate swatches --materials " + Quote((dir_ / "two.json").string()) +
+                      " -o " + Quote((dir_ / "chart").string()));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("pairs in 16 levels (1/16 steps); 17 swatches for the fit's 9 "
+                          "parameters (2 materials)"),
+            std::string::npos)
+      << r.output;
+  EXPECT_EQ(r.output.find("warning"), std::string::npos) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(Slurp(dir_ / "chart" / "layout.json"))["swatches"].size(), 17u);
+
+  // Measured at quarters (ChartMixtures(2, true, 4): seed 1 cross-validates at mean 13.7
+  // against 4.6 for the start, calib_colors_test).
+  const fs::path quarters = dir_ / "quarters.csv";
+  Write(quarters, testing::SwatchesCsvText(
+                      testing::MeasureSwatches(t.truth, ChartMixtures(2, true, 4), 0.3, 101),
+                      t.start, {"cyan", "magenta"}));
+  auto fit = [&](const std::string& extra) {
+    return RunFusedep("calibrate colors " + Quote(quarters.string()) + " --materials " +
+                      Quote((dir_ / "two.json").string()) + " -o " +
+                      Quote((dir_ / "fit" / "two-fitted.json").string()) + extra);
+  };
+  r = fit(" --report " + Quote((dir_ / "fit" / "report").string()));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_NE(r.output.find("fusedep: error: the fit cross-validates worse than its start"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("5 swatches are too few for 9 parameters"), std::string::npos);
+  EXPECT_NE(r.output.find("--accept-worse"), std::string::npos);
+  EXPECT_FALSE(fs::exists(dir_ / "fit" / "two-fitted.json"));
+  EXPECT_FALSE(fs::exists(dir_ / "fit" / "report" / "report.json"));
+  r = fit(" --accept-worse");
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("warning: written as asked"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(dir_ / "fit" / "two-fitted.json"));
 }
 
 TEST_F(CliCalibrateColors, BadSwatchFilesNameTheRowAndWriteNothing) {

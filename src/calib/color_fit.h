@@ -30,6 +30,12 @@
 
 namespace fusedep {
 
+// Parameters of the fit of `materials` materials that appear in swatches: K/S and S per channel
+// (6 each), less the 3 scales fixed by the reference material.
+inline int ColorFitParameters(int materials) { return 6 * materials - 3; }
+// The folds of `fusedep calibrate colors`' cross-validation unless told otherwise.
+inline constexpr int kDefaultColorFolds = 5;
+
 struct ColorFitOptions {
   std::string loss = "soft_l1";  // "soft_l1", "huber", "cauchy" or "none" (plain squares)
   double loss_scale = 2.0;       // DeltaE2000 at which the robust loss leaves the quadratic

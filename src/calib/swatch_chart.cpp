@@ -7,6 +7,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
+#include "calib/color_fit.h"
 #include "color/kubelka_munk.h"
 #include "eval/figures.h"
 #include "print/mix_command.h"
@@ -99,15 +100,36 @@ void CheckSwatchChartOptions(const SwatchChartOptions& o) {
     throw Error(fmt::format("swatch gap {} mm is outside [0, 100]", o.gap));
   if (o.layers < kTopLayers + 1 || o.layers > 100)
     throw Error(fmt::format("swatch layers {} is outside [{}, 100]", o.layers, kTopLayers + 1));
+  if (o.levels != 0 && (o.levels < 2 || o.levels > kMaxChartLevels))
+    throw Error(fmt::format("mixing levels {} is outside [2, {}] (or 0: automatic)", o.levels,
+                            kMaxChartLevels));
   if (o.columns < 0 || o.columns > 1000)
     throw Error(fmt::format("columns {} is outside [0 (automatic), 1000]", o.columns));
   if (!std::isfinite(o.mixing_volume) || !std::isfinite(o.dead_volume))
     throw Error("the nozzle's volumes must be finite");
 }
 
-std::vector<std::vector<double>> ChartMixtures(int n, bool triples) {
+int ChartSwatchCount(int n, bool triples, int levels) {
+  return n + n * (n - 1) / 2 * (levels - 1) + (triples ? n * (n - 1) * (n - 2) / 6 : 0);
+}
+
+bool ChartDetermined(int count, int n, int folds) {
+  const int largest_fold = (count + folds - 1) / folds;
+  return count - largest_fold >= ColorFitParameters(n);
+}
+
+int AutoLevels(int n, bool triples) {
+  constexpr int kLevels[] = {4, 5, 8, 10, 16, 20};  // 1/L is an exact decimal for each
+  for (int levels : kLevels)
+    if (ChartDetermined(ChartSwatchCount(n, triples, levels), n, kDefaultColorFolds)) return levels;
+  return kLevels[std::size(kLevels) - 1];
+}
+
+std::vector<std::vector<double>> ChartMixtures(int n, bool triples, int levels) {
   if (n < 2 || n > kMaxMaterials)
     throw Error(fmt::format("a swatch chart needs 2 to {} materials, not {}", kMaxMaterials, n));
+  if (levels < 2 || levels > kMaxChartLevels)
+    throw Error(fmt::format("mixing levels {} is outside [2, {}]", levels, kMaxChartLevels));
   std::vector<std::vector<double>> out;
   for (int i = 0; i < n; ++i) {
     out.emplace_back(n, 0.0);
@@ -115,10 +137,10 @@ std::vector<std::vector<double>> ChartMixtures(int n, bool triples) {
   }
   for (int i = 0; i < n; ++i)
     for (int j = i + 1; j < n; ++j)
-      for (double f : {0.75, 0.5, 0.25}) {
+      for (int k = levels - 1; k >= 1; --k) {  // i's share from (L-1)/L down to 1/L
         out.emplace_back(n, 0.0);
-        out.back()[i] = f;
-        out.back()[j] = 1.0 - f;
+        out.back()[i] = static_cast<double>(k) / levels;
+        out.back()[j] = static_cast<double>(levels - k) / levels;
       }
   if (triples)
     for (int i = 0; i < n; ++i)
@@ -133,9 +155,11 @@ std::vector<std::vector<double>> ChartMixtures(int n, bool triples) {
 SwatchChart LayOutSwatchChart(const Materials& materials, const PrinterDescription& printer,
                               const SwatchChartOptions& options) {
   CheckSwatchChartOptions(options);
-  const std::vector<std::vector<double>> mixtures =
-      ChartMixtures(materials.size(), options.triples);
   SwatchChart chart;
+  chart.levels =
+      options.levels > 0 ? options.levels : AutoLevels(materials.size(), options.triples);
+  const std::vector<std::vector<double>> mixtures =
+      ChartMixtures(materials.size(), options.triples, chart.levels);
   chart.materials = materials.Names();
   chart.line_width = printer.line_width;
   chart.layer_height = printer.layer_height;
@@ -239,6 +263,7 @@ nlohmann::json SwatchLayoutJson(const SwatchChart& chart) {
           {"size_mm", chart.size},
           {"gap_mm", chart.gap},
           {"layers", chart.layers},
+          {"levels", chart.levels},
           {"layer_height_mm", chart.layer_height},
           {"flush_volume_mm3", chart.flush_volume},
           {"volume_below_top_mm3", chart.below_top_volume},

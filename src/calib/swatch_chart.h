@@ -1,8 +1,14 @@
 // The swatch chart of a colour calibration: which mixtures to print, where each square lies, its
 // G-code in the printer's mix dialect, the layout file and a numbered preview.
 //
-// Mixtures (ChartMixtures): each material alone, every pair at 1/4, 1/2 and 3/4, and (unless
-// turned off) every triple in equal thirds; for 5 materials 5 + 30 + 10 = 45 swatches.
+// Mixtures (ChartMixtures): each material alone, every pair at k/L for k = 1 .. L-1 (L the
+// mixing levels per pair), and (unless turned off) every triple in equal thirds. The fit
+// (calib/color_fit.h) has ColorFitParameters(n) = 6 n - 3 parameters; the chart is determined
+// for it when each training set of the default cross-validation (kDefaultColorFolds folds) holds
+// at least that many swatches. Levels 0 means automatic (AutoLevels): the coarsest of quarters,
+// fifths, eighths, tenths, sixteenths and twentieths (all exact decimals) that is determined:
+// 2 materials get sixteenths (17 swatches for 9 parameters), 3 eighths (25 for 15), 4 fifths
+// (32 for 21), 5 to 8 quarters (5 materials: 5 + 30 + 10 = 45 swatches for 27).
 //
 // Layout. Squares of side `size` (rounded to whole bead widths), `gap` apart, in a grid of
 // `columns` columns (0: the smallest count that makes the grid at least as wide as tall).
@@ -34,6 +40,7 @@ struct SwatchChartOptions {
   int layers = 8;      // layers per swatch: 1.6 mm at 0.2 mm, opaque for PLA
   int columns = 0;     // 0: automatic
   bool triples = true;
+  int levels = 0;  // mixing levels per pair (pairs at k / levels); 0: automatic (AutoLevels)
   // The nozzle's volumes (paint/nozzle_units.h), to check that the layers below the top two
   // flush it: dead + ln(1000) mixing volume (99.9 % of the way to the new mix). <= 0: unchecked.
   double mixing_volume = 0, dead_volume = 0;
@@ -42,8 +49,18 @@ struct SwatchChartOptions {
 // Throws Error naming the option that is out of range.
 void CheckSwatchChartOptions(const SwatchChartOptions& options);
 
-// The chart's mixtures for `n` materials (2 <= n <= kMaxMaterials), as stated above.
-std::vector<std::vector<double>> ChartMixtures(int n, bool triples);
+// The chart's mixtures for `n` materials (2 <= n <= kMaxMaterials) with pairs at k / levels
+// (levels in [2, kMaxChartLevels]), as stated above.
+inline constexpr int kMaxChartLevels = 100;
+std::vector<std::vector<double>> ChartMixtures(int n, bool triples, int levels = 4);
+// How many swatches that chart has: n + C(n, 2) (levels - 1) [+ C(n, 3)].
+int ChartSwatchCount(int n, bool triples, int levels);
+// Whether `count` swatches determine the fit of `n` materials under `folds`-fold
+// cross-validation: every training set (count less the largest fold, ceil(count / folds))
+// holds at least ColorFitParameters(n) swatches.
+bool ChartDetermined(int count, int n, int folds);
+// The automatic levels stated above (the finest of the list when none is determined).
+int AutoLevels(int n, bool triples);
 
 struct ChartSwatch {
   int number = 0;                 // from 1
@@ -60,6 +77,7 @@ struct SwatchChart {
   double width = 0, depth = 0;  // mm: of the whole chart
   double size = 0, gap = 0;     // mm
   int layers = 0;
+  int levels = 0;  // mixing levels per pair
   double layer_height = 0, line_width = 0;
   double flush_volume = 0;  // mm^3 needed (0: unchecked); below_top_volume: what it gets
   double below_top_volume = 0;

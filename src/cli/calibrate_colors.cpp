@@ -59,6 +59,17 @@ void RunSwatches(const SwatchesArgs& a) {
       "swatches.gcode ({}), layout.json, SWATCHES.csv, preview.png\n",
       a.output, chart.swatches.size(), chart.size, chart.columns, chart.rows, chart.width,
       chart.depth, chart.layers, GcodeFlavorName(flavor));
+  const int n = materials.size(), count = static_cast<int>(chart.swatches.size());
+  fmt::print(
+      "  pairs in {} levels (1/{} steps); {} swatches for the fit's {} parameters ({} "
+      "materials)\n",
+      chart.levels, chart.levels, count, ColorFitParameters(n), n);
+  if (!ChartDetermined(count, n, kDefaultColorFolds))
+    fmt::print(stderr,
+               "warning: {} swatches leave a {}-fold cross-validation's training sets short of "
+               "the {} parameters: the fit is underdetermined; use more --levels (automatic: "
+               "{})\n",
+               count, kDefaultColorFolds, ColorFitParameters(n), AutoLevels(n, options.triples));
   if (chart.flush_volume > 0)
     fmt::print(
         "  each swatch's lower layers extrude {:.0f} mm^3; the nozzle needs {:.0f} mm^3 "
@@ -68,7 +79,8 @@ void RunSwatches(const SwatchesArgs& a) {
 
 struct ColorsArgs {
   std::string swatches, materials, output, test, report;
-  int folds = 5;
+  int folds = kDefaultColorFolds;
+  bool accept_worse = false;
   std::uint64_t seed = 1;
   ColorFitOptions fit;
 };
@@ -159,18 +171,35 @@ void RunColors(const ColorsArgs& a) {
   for (const Swatch& sw : set.swatches)
     for (int i = 0; i < start.size(); ++i)
       if (sw.fractions[i] > 0) used.insert(i);
-  const std::size_t parameters = 6 * used.size() - 3;  // K/S and S per channel, less the scale
-  if (set.swatches.size() < parameters)
+  const int used_count = static_cast<int>(used.size());
+  const int parameters = ColorFitParameters(used_count);
+  const bool determined =
+      ChartDetermined(static_cast<int>(set.swatches.size()), used_count, a.folds);
+  if (!determined)
     fmt::print(stderr,
-               "warning: {} swatches for {} parameters ({} materials): the fit is "
-               "underdetermined; measure the whole chart (fusedep calibrate swatches)\n",
-               set.swatches.size(), parameters, used.size());
+               "warning: {} swatches for {} parameters ({} materials): the {}-fold "
+               "cross-validation's training sets are underdetermined; print and measure a chart "
+               "with more levels (fusedep calibrate swatches --levels; its default is determined)"
+               "\n",
+               set.swatches.size(), parameters, used_count, a.folds);
   CrossValidation cv;
   {
     ProgressBar bar("cross-validation", a.folds, "fits");
     cv = CrossValidate(start, set.swatches, a.folds, a.seed, a.fit,
                        [&bar, &a](double f) { bar.Update(f * a.folds); });
   }
+  if (cv.fitted.mean > cv.start.mean && !a.accept_worse)
+    throw Error(fmt::format(
+        "the fit cross-validates worse than its start (held-out mean CIEDE2000 {:.2f} against "
+        "{:.2f} for the unfitted materials; median {:.2f} against {:.2f}), so {} was not "
+        "written: {}; pass --accept-worse to write it anyway",
+        cv.fitted.mean, cv.start.mean, cv.fitted.median, cv.start.median, a.output,
+        determined ? fmt::format("the model does not fit these {} readings better than the start "
+                                 "(a mismeasured swatch? check the report of --accept-worse)",
+                                 set.swatches.size())
+                   : fmt::format("{} swatches are too few for {} parameters (print and measure "
+                                 "a chart with more levels: fusedep calibrate swatches --levels)",
+                                 set.swatches.size(), parameters)));
   const ColorFit fit = FitMaterials(start, set.swatches, a.fit);
   const ErrorSummary in_sample = Summarize(SwatchErrors(fit.fitted, set.swatches));
   const nlohmann::json figures = Figures(a, set, start, fit, cv, in_sample);
@@ -184,6 +213,11 @@ void RunColors(const ColorsArgs& a) {
     WriteFileAtomically(out.parent_path() / "predictions.csv", Predictions(*test, fit.fitted));
   if (!a.report.empty()) WriteReport(a.report, figures, set, cv, start, fit.fitted);
   PrintTable(cv, in_sample);
+  if (cv.fitted.mean > cv.start.mean)
+    fmt::print(stderr,
+               "warning: written as asked (--accept-worse), although it cross-validates worse "
+               "than its start (held-out mean CIEDE2000 {:.2f} against {:.2f})\n",
+               cv.fitted.mean, cv.start.mean);
   fmt::print("\n{}: {} materials fitted ({} fixed by {}'s scattering), {} iterations{}\n", a.output,
              std::count(fit.was_fitted.begin(), fit.was_fitted.end(), true), "scale",
              fit.reference >= 0 ? start.items[fit.reference].name : "none", fit.iterations,
@@ -213,6 +247,11 @@ void RegisterSwatches(CLI::App& calibrate) {
   cmd->add_option("--columns", a->chart.columns, "Squares per row (0: automatic)")
       ->capture_default_str();
   cmd->add_flag("--no-triples", a->no_triples, "Leave out the equal-thirds triples");
+  cmd->add_option("--levels", a->chart.levels,
+                  "Mixing levels per pair: pairs at k/levels (0: automatic, the coarsest that "
+                  "determines the fit: 16 for 2 materials, 8 for 3, 5 for 4, 4 for 5 to 8)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, kMaxChartLevels));
   cmd->add_option(
       "--nozzle", a->nozzle,
       "Nozzle file whose volumes the lower layers must flush; default: " + DefaultNozzlePath());
@@ -247,6 +286,9 @@ void RegisterColors(CLI::App& calibrate) {
                   "Held-out swatches (same format): writes predictions.csv "
                   "beside the fitted file");
   cmd->add_option("--report", a->report, "Folder for report.json and the fit's figures");
+  cmd->add_flag("--accept-worse", a->accept_worse,
+                "Write the fitted file even when it cross-validates worse (higher held-out mean "
+                "CIEDE2000) than the unfitted start");
   cmd->add_option("--loss", a->fit.loss, "soft_l1, huber, cauchy or none")->capture_default_str();
   cmd->add_option("--loss-scale", a->fit.loss_scale, "DeltaE2000 where the robust loss bends")
       ->capture_default_str();
