@@ -11,6 +11,7 @@
 #include "calib/swatch_chart.h"
 #include "calib/swatches_csv.h"
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "paint/nozzle_units.h"
 #include "print/printer.h"
 #include "util/error.h"
@@ -24,23 +25,22 @@ namespace {
 namespace fs = std::filesystem;
 
 struct SwatchesArgs {
-  std::string printer, materials, nozzle, output, gcode_flavor;
+  std::string printer, materials, nozzle, output, gcode_flavor, marlin_mixing;
   SwatchChartOptions chart;
   bool no_triples = false, unchecked = false;
   int preview_scale = 4;
 };
 
 void RunSwatches(const SwatchesArgs& a) {
-  const PrinterDescription printer =
-      LoadPrinter(a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer));
-  const Materials materials =
-      LoadMaterials(a.materials.empty() ? DefaultMaterialsPath() : fs::path(a.materials));
+  PrinterDescription printer = run::LoadPrinterOption(a.printer);
+  run::ApplyMarlinMixing(printer, a.marlin_mixing);
+  const Materials materials = run::LoadMaterialsFor(a.materials, printer);
   const GcodeFlavor flavor =
       a.gcode_flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.gcode_flavor);
   SwatchChartOptions options = a.chart;
   options.triples = !a.no_triples;
   if (!a.unchecked) {
-    const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
+    const VolumeNozzle nozzle = LoadVolumeNozzle(NozzlePathFor(a.nozzle, printer));
     options.mixing_volume = nozzle.mixing_volume;
     options.dead_volume = nozzle.dead_volume;
   }
@@ -236,10 +236,10 @@ void RegisterSwatches(CLI::App& calibrate) {
       "swatches",
       "Write the G-code of a swatch chart for the materials, its layout and a "
       "SWATCHES.csv template to fill in with measured colours");
-  cmd->add_option("--printer", a->printer,
-                  "Printer description (JSON); default: " + DefaultPrinterPath().string());
-  cmd->add_option("--materials", a->materials,
-                  "Materials file; default: " + DefaultMaterialsPath().string());
+  cmd->add_option("--printer", a->printer, PrinterOptionHelp("bed, bead, start and end code"));
+  cmd->add_option(
+      "--materials", a->materials,
+      "Materials file; default: the printer's, else " + DefaultMaterialsPath().string());
   cmd->add_option("-o,--output", a->output, "Output folder")->required()->check(NonEmptyPath());
   cmd->add_option("--size", a->chart.size, "Side of each square (mm)")->capture_default_str();
   cmd->add_option("--gap", a->chart.gap, "Gap between squares (mm)")->capture_default_str();
@@ -257,6 +257,7 @@ void RegisterSwatches(CLI::App& calibrate) {
       "Nozzle file whose volumes the lower layers must flush; default: " + DefaultNozzlePath());
   cmd->add_flag("--no-flush-check", a->unchecked, "Do not check the flush against a nozzle");
   cmd->add_option("--gcode-flavor", a->gcode_flavor, "marlin or rrf: overrides the printer's");
+  AddMarlinMixingOption(cmd, a->marlin_mixing);
   cmd->add_option("--preview-scale", a->preview_scale, "Preview pixels per mm")
       ->capture_default_str()
       ->check(CLI::Range(1, 20));

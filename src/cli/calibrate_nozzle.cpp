@@ -10,6 +10,7 @@
 #include "calib/plate_render.h"
 #include "calib/scan_fit.h"
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "cli/progress.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -22,7 +23,7 @@ namespace {
 namespace fs = std::filesystem;
 
 struct PlateArgs {
-  std::string printer, materials, pairs, nozzle, flavor, output;
+  std::string printer, materials, pairs, nozzle, flavor, output, marlin_mixing;
   double bead_width = 0, layer_height = 0, lag_volume = 0, row_length = 120;
   double preview_dpi = 50;
 };
@@ -52,17 +53,16 @@ Materials PlateMaterials(const std::string& option, const PlateLayout& layout) {
 }
 
 void RunPlate(const PlateArgs& a) {
-  const PrinterDescription printer =
-      LoadPrinter(a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer));
-  const Materials materials =
-      LoadMaterials(a.materials.empty() ? DefaultMaterialsPath() : fs::path(a.materials));
+  PrinterDescription printer = run::LoadPrinterOption(a.printer);
+  run::ApplyMarlinMixing(printer, a.marlin_mixing);
+  const Materials materials = run::LoadMaterialsFor(a.materials, printer);
   PlateOptions o;
   if (!a.pairs.empty()) o.pairs = ParsePairs(a.pairs, materials);
   o.bead_width = a.bead_width;
   o.layer_height = a.layer_height;
   o.lag_volume = a.lag_volume;
   o.row_length = a.row_length;
-  o.guess = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
+  o.guess = LoadVolumeNozzle(NozzlePathFor(a.nozzle, printer));
   const PlateLayout layout = MakeNozzlePlate(printer, materials, o);
   const GcodeFlavor flavor = a.flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.flavor);
   const std::string gcode = WritePlateGcode(layout, printer, flavor);
@@ -138,10 +138,9 @@ void RegisterCalibrateNozzle(CLI::App& calibrate) {
   auto plate = std::make_shared<PlateArgs>();
   CLI::App* p = calibrate.add_subcommand(
       "plate", "Write the nozzle test plate: G-code, layout.json and a preview of the scan");
-  p->add_option("--printer", plate->printer,
-                "Printer description; default: " + DefaultPrinterPath().string());
+  p->add_option("--printer", plate->printer, PrinterOptionHelp("bed, bead, start and end code"));
   p->add_option("--materials", plate->materials,
-                "Materials file; default: " + DefaultMaterialsPath().string());
+                "Materials file; default: the printer's, else " + DefaultMaterialsPath().string());
   p->add_option("--pairs", plate->pairs,
                 "Material pairs of the test lines, A:B,C:D (default: consecutive materials)");
   p->add_option("--bead-width", plate->bead_width,
@@ -156,11 +155,13 @@ void RegisterCalibrateNozzle(CLI::App& calibrate) {
       ->check(CLI::PositiveNumber);
   p->add_option(
       "--nozzle", plate->nozzle,
-      "Nozzle file the plate is sized for and previewed with; default: " + DefaultNozzlePath());
+      "Nozzle file the plate is sized for and previewed with; default: the printer's, else " +
+          DefaultNozzlePath());
   p->add_option("--row-length", plate->row_length, "Length of a test line's rows, mm")
       ->capture_default_str()
       ->check(CLI::Range(10.0, 1000.0));
   p->add_option("--flavor", plate->flavor, "marlin or rrf: overrides the printer file's");
+  AddMarlinMixingOption(p, plate->marlin_mixing);
   p->add_option("-o,--output", plate->output, "Output folder")->required()->check(NonEmptyPath());
   p->callback([plate] {
     OutputTransaction outputs;

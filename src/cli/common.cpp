@@ -33,7 +33,8 @@ CLI::Validator NonEmptyPath() {
 
 void AddCommonOptions(CLI::App* cmd, CommonOptions& o) {
   cmd->add_option("--materials", o.materials,
-                  "Materials file (JSON); default: " + DefaultMaterialsPath().string());
+                  "Materials file (JSON); default: the printer's (its materials key), else " +
+                      DefaultMaterialsPath().string());
   cmd->add_option("--cache-dir", o.cache_dir,
                   "Folder for the gamut table cache; default: $FUSEDEP_CACHE_DIR, "
                   "$XDG_CACHE_HOME/fusedep or ~/.cache/fusedep");

@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "run/eval_job.h"
 #include "util/files.h"
 
@@ -55,9 +56,8 @@ void RegisterEvalCommand(CLI::App& app) {
   cmd->add_option("--run", args->run,
                   "Training run folder (with curve.svg) whose curves the page shows");
   cmd->add_option("--printer", args->printer,
-                  "Printer description (JSON), for its layer height (the sublayer strata's total, "
-                  "and translucent beads); default: " +
-                      DefaultPrinterPath().string());
+                  PrinterOptionHelp("its materials file, and its layer height: the sublayer "
+                                    "strata's total, and translucent beads"));
   cmd->add_flag("--cmy-copies", args->cmy_copies,
                 "Also evaluate a copy of each image mapped into the gamut of the materials' cyan, "
                 "magenta and yellow (named NAME-cmy): images the sublayer method can reach");

@@ -8,6 +8,7 @@
 #endif
 
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "fusedep/version.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -46,6 +47,7 @@ int main(int argc, char** argv) {
   fusedep::cli::RegisterEvalCommand(app);
   fusedep::cli::RegisterPaintCommand(app);
   fusedep::cli::RegisterCalibrateCommand(app);
+  fusedep::cli::RegisterPrintersCommand(app);
 #ifdef FUSEDEP_HAS_LEARN
   fusedep::cli::RegisterTrainCommand(app);
 #endif

@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "cli/progress.h"
 #include "paint/paint.h"
 #include "print/printer.h"
@@ -27,6 +28,7 @@ struct PaintArgs {
   std::string nozzle;
   std::string printer;
   std::string flavor;
+  std::string marlin_mixing;
   std::vector<std::string> visibility;
   double step_volume = 0;
   double merge_tolerance = -1;
@@ -75,10 +77,10 @@ void RunPaint(const PaintArgs& a) {
   const Toolpath toolpath = LoadToolpath(a.gcode, [&](double f) { bars("read", f); });
   bars.Finish();
   const auto source = MakeColorSource(a.color, ObjectBox(toolpath));
-  const Materials materials = LoadMaterialsOption(a.common);
-  const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
-  const fs::path printer_file = a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer);
-  const PrinterDescription printer = LoadPrinter(printer_file);
+  PrinterDescription printer = run::LoadPrinterOption(a.printer);
+  run::ApplyMarlinMixing(printer, a.marlin_mixing);
+  const Materials materials = run::LoadMaterialsFor(a.common.materials, printer);
+  const VolumeNozzle nozzle = LoadVolumeNozzle(NozzlePathFor(a.nozzle, printer));
   const GcodeFlavor flavor = a.flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.flavor);
   PaintSettings s;
   s.planner = a.planner;
@@ -154,12 +156,13 @@ void RegisterPaintCommand(CLI::App& app) {
   cmd->add_option("--compare", args->compare,
                   "Planners scored besides it, comma-separated (e.g. naive,delay)");
   cmd->add_option("--nozzle", args->nozzle,
-                  "Nozzle file (mixing and dead volume, mm^3); default: " + DefaultNozzlePath());
+                  "Nozzle file (mixing and dead volume, mm^3); default: the printer's, else " +
+                      DefaultNozzlePath());
   cmd->add_option("--printer", args->printer,
-                  "Printer description (flavour, mixing mode, filament, merge tolerance); "
-                  "default: " +
-                      DefaultPrinterPath().string());
+                  PrinterOptionHelp("flavour, mixing mode, filament, merge tolerance, bed, "
+                                    "materials and nozzle files"));
   cmd->add_option("--flavor", args->flavor, "marlin or rrf: overrides the printer file's");
+  AddMarlinMixingOption(cmd, args->marlin_mixing);
   cmd->add_option("--visibility", args->visibility,
                   "feature=weight overrides of the visibility weights (repeatable; e.g. "
                   "infill=0.2)");

@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "paint/nozzle_units.h"
 #include "print/printer.h"
 #include "run/print_job.h"
@@ -31,8 +32,7 @@ void ShowPrint(const run::PrintOptions& a, const run::PrintResult& r) {
 // per-pixel xi and delay of the printer's pixel (pitch x line width x layer height).
 void ApplyNozzleFile(run::PrintOptions& a, const std::string& file) {
   const VolumeNozzle volumes = LoadVolumeNozzle(file);
-  const PrinterDescription printer =
-      LoadPrinter(a.printer.empty() ? DefaultPrinterPath() : std::filesystem::path(a.printer));
+  const PrinterDescription printer = run::LoadPrinterOption(a.printer);
   const NozzleParams p =
       PixelNozzle(volumes, printer.pixel_pitch, printer.line_width, printer.layer_height);
   a.nozzle.xi = p.xi;
@@ -62,9 +62,10 @@ void RegisterPrintCommand(CLI::App& app) {
   cmd->add_option("--width", args->width, "Print at this width in pixels (default: the image's)")
       ->check(PixelSize());
   cmd->add_option("--printer", args->printer,
-                  "Printer description (JSON); default: " + DefaultPrinterPath().string());
+                  PrinterOptionHelp("geometry, speeds, bed, start and end code, materials file"));
   cmd->add_option("--gcode-flavor", args->gcode_flavor,
                   "marlin or rrf: overrides the printer file's gcode_flavor");
+  AddMarlinMixingOption(cmd, args->marlin_mixing);
   AddNozzleOptions(cmd, args->nozzle);
   auto nozzle_file = std::make_shared<std::string>();
   CLI::Option* nozzle_opt = cmd->add_option(

@@ -5,6 +5,7 @@
 #include <optional>
 
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "color/superposition.h"
 #include "print/bead_appearance.h"
 #include "print/feedrates.h"
@@ -21,14 +22,16 @@ namespace fs = std::filesystem;
 
 struct SimulateArgs {
   std::string feedrates, output;
-  std::string printer;  // empty: DefaultPrinterPath() (its layer height, for translucent beads)
+  std::string printer;  // a profile or a file; empty: DefaultPrinterPath() (its layer height and
+                        // materials file)
   NozzleParams nozzle;
   CommonOptions common;
 };
 
 void RunSimulate(const SimulateArgs& a) {
   ApplyThreads(a.common.threads);
-  const Materials materials = LoadMaterialsOption(a.common);
+  const PrinterDescription printer = run::LoadPrinterOption(a.printer);
+  const Materials materials = run::LoadMaterialsFor(a.common.materials, printer);
   CheckNozzle(a.nozzle, materials);
   const std::string text = ReadFile(a.feedrates, kMaxFeedRatesBytes);
   // A sublayer print (strata.json, thickness.csv) has no command sequence to run through the
@@ -52,8 +55,7 @@ void RunSimulate(const SimulateArgs& a) {
   double layer_height = 0;
   if (materials.optics.translucent_beads) {
     translucent.emplace(km, materials.optics);
-    layer_height =
-        LoadPrinter(a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer)).layer_height;
+    layer_height = printer.layer_height;
   }
   const BeadView view{translucent ? &*translucent : nullptr, layer_height};
   SavePng(a.output, QuantizeSrgb(SimulatedSrgb(path, rates.commands, km, a.nozzle, view),
@@ -74,9 +76,8 @@ void RegisterSimulateCommand(CLI::App& app) {
       ->required()
       ->check(NonEmptyPath());
   cmd->add_option("--printer", args->printer,
-                  "Printer description (JSON), for its layer height when the materials file says "
-                  "the beads are translucent; default: " +
-                      DefaultPrinterPath().string());
+                  PrinterOptionHelp("its materials file, and its layer height when the "
+                                    "materials file says the beads are translucent"));
   AddNozzleOptions(cmd, args->nozzle);
   AddCommonOptions(cmd, args->common);
   cmd->callback([args] {

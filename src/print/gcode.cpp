@@ -266,9 +266,12 @@ class Writer {
   // Header comments naming the material of each channel, in the flavour's terms.
   void ChannelComments(const std::vector<std::string>& names) {
     if (flavor_ == GcodeFlavor::kMarlin) {
+      const std::string commit =
+          p_.marlin_vtool >= 0 ? fmt::format(" + M164 S{}", p_.marlin_vtool) : " + M164";
       Line(fmt::format(
-          "; flavour: marlin (mixing extruder, mix via {}{})", MarlinMixingName(p_.marlin_mixing),
-          p_.marlin_mixing == MarlinMixing::kM163 ? " + M164" : ", needs DIRECT_MIXING_IN_G1"));
+          "; flavour: marlin (mixing extruder, mix via {}{}{})", MarlinMixingName(p_.marlin_mixing),
+          p_.marlin_mixing == MarlinMixing::kM163 ? commit : ", needs DIRECT_MIXING_IN_G1",
+          dialect_.percent ? ", factors in percent" : ""));
       for (std::size_t i = 0; i < names.size(); ++i)
         Line(fmt::format("; channel {} (mixing stepper {}): {}", kMarlinMixLetters[i], i + 1,
                          names[i]));

@@ -90,7 +90,12 @@ std::vector<std::int64_t> RoundMix(const std::vector<double>& mix, int decimals)
 }
 
 MixDialect MixDialectOf(const PrinterDescription& printer, GcodeFlavor flavor) {
-  return MixDialect{flavor, printer.marlin_mixing, printer.rrf_tool, printer.mix_decimals};
+  return MixDialect{flavor,
+                    printer.marlin_mixing,
+                    printer.rrf_tool,
+                    printer.mix_decimals,
+                    printer.marlin_vtool,
+                    printer.mix_units == MixUnits::kPercent};
 }
 
 namespace {
@@ -102,8 +107,18 @@ void AppendInt(std::string& out, std::int64_t v) {
 
 }  // namespace
 
+namespace {
+
+// The decimals a factor is written with: percentages move the point two places (decimals >= 2).
+int FactorDecimals(const MixDialect& d) {
+  return d.flavor == GcodeFlavor::kMarlin && d.percent ? d.decimals - 2 : d.decimals;
+}
+
+}  // namespace
+
 void AppendMixWords(std::string& out, const MixDialect& dialect,
                     std::span<const std::int64_t> units) {
+  const int decimals = FactorDecimals(dialect);
   for (std::size_t i = 0; i < units.size(); ++i) {
     if (dialect.flavor == GcodeFlavor::kRrf) {
       if (i) out += ':';
@@ -111,7 +126,7 @@ void AppendMixWords(std::string& out, const MixDialect& dialect,
       out += ' ';
       out += kMarlinMixLetters[i];
     }
-    AppendUnits(out, units[i], dialect.decimals);
+    AppendUnits(out, units[i], decimals);
   }
 }
 
@@ -132,10 +147,15 @@ void AppendMixCommand(std::string& out, const MixDialect& dialect,
       out += "M163 S";
       AppendInt(out, static_cast<std::int64_t>(i));
       out += " P";
-      AppendUnits(out, units[i], dialect.decimals);
+      AppendUnits(out, units[i], FactorDecimals(dialect));
       out += '\n';
     }
-    out += "M164\n";
+    out += "M164";
+    if (dialect.vtool >= 0) {
+      out += " S";
+      AppendInt(out, dialect.vtool);
+    }
+    out += '\n';
   }
 }
 

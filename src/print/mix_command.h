@@ -10,8 +10,11 @@
 // Text (channel k = material k):
 //   Marlin "g1":   " A.. B.. C.. D.. H.. I.." appended to a G1 (DIRECT_MIXING_IN_G1)
 //   Marlin "m165": "M165 A.. B.." on its own line (DIRECT_MIXING_IN_G1)
-//   Marlin "m163": "M163 S<k> P<f>" per channel, then "M164" (plain MIXING_EXTRUDER)
+//   Marlin "m163": "M163 S<k> P<f>" per channel, then "M164" (plain MIXING_EXTRUDER), or
+//                  "M164 S<n>" when the printer names a virtual tool (marlin_vtool)
 //   rrf:           "M567 P<tool> E<f1>:<f2>:.." (a mixing tool; ratios in drive order)
+// Marlin's factors are fractions summing to 1, or with mix_units "percent" the same units
+// written as percentages summing to 100 (the decimal point two places on: 0.2500 -> 25).
 // Marlin mixing extruders have at most kMaxMarlinChannels channels (letters A B C D H I).
 #pragma once
 #include <cstdint>
@@ -45,6 +48,8 @@ struct MixDialect {
   MarlinMixing marlin_mixing = MarlinMixing::kM165;
   int rrf_tool = 0;
   int decimals = 4;
+  int vtool = -1;        // Marlin: M164 S<vtool>; -1: a bare M164
+  bool percent = false;  // Marlin: factors as percentages
   // True when the mix travels on every G1 (Marlin "g1") instead of on lines of its own.
   bool OnMove() const {
     return flavor == GcodeFlavor::kMarlin && marlin_mixing == MarlinMixing::kG1;

@@ -11,6 +11,7 @@
 #include <numbers>
 #include <set>
 
+#include "color/materials.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
@@ -40,7 +41,13 @@ const std::set<std::string>& KnownKeys() {
                                              "rrf_tool",
                                              "travel_lift",
                                              "mix_decimals",
-                                             "bed_size"};
+                                             "bed_size",
+                                             "marlin_vtool",
+                                             "mix_units",
+                                             "inputs",
+                                             "materials",
+                                             "nozzle",
+                                             "sources"};
   return keys;
 }
 
@@ -168,6 +175,43 @@ class Fields {
   const std::string& source_;
 };
 
+// The keys of a profile: the virtual tool, the mix units, the inputs, the files it names and
+// the sources of its values.
+void ReadProfileFields(const Fields& f, const json& j, PrinterDescription& p) {
+  p.marlin_vtool = f.Integer("marlin_vtool", -1, 0, 15);
+  if (f.Has("mix_units")) {
+    const std::string units = f.String("mix_units", j.at("mix_units"));
+    if (units == "fraction")
+      p.mix_units = MixUnits::kFraction;
+    else if (units == "percent")
+      p.mix_units = MixUnits::kPercent;
+    else
+      f.Fail("mix_units", fmt::format("must be \"fraction\" or \"percent\", got '{}'", units));
+  }
+  p.inputs = f.Integer("inputs", 0, 2, kMaxMaterials);
+  for (const char* key : {"materials", "nozzle"}) {
+    if (!f.Has(key)) continue;
+    std::string& value = std::string(key) == "materials" ? p.materials : p.nozzle;
+    value = f.String(key, j.at(key));
+    f.CheckText(key, LineTextProblem(value, 4096));
+    if (value.empty()) f.Fail(key, "must name a file");
+  }
+  if (f.Has("sources")) {
+    const json& sources = j.at("sources");
+    if (!sources.is_object()) f.Fail("sources", "must be an object of key: source");
+    for (const auto& [key, value] : sources.items()) {
+      if (!KnownKeys().count(key))
+        f.Fail("sources", fmt::format("'{}' is not a key of a printer file", key));
+      f.Lines("sources." + key, value);
+    }
+  }
+}
+
+// The name of a profile in `path` when it is one (a .json file), else "".
+std::string ProfileName(const std::filesystem::path& path) {
+  return path.extension() == ".json" ? path.stem().string() : "";
+}
+
 }  // namespace
 
 GcodeFlavor ParseGcodeFlavor(const std::string& name) {
@@ -278,12 +322,72 @@ PrinterDescription PrinterFromJson(const json& j, const std::string& source) {
                                      kMaxPosition, bed[0], bed[1]));
     p.bed_size = std::array<double, 2>{bed[0], bed[1]};
   }
+  ReadProfileFields(f, j, p);
   return p;
 }
 
 PrinterDescription LoadPrinter(const std::filesystem::path& path) {
   const json j = ParseJson(ReadFile(path, kMaxJsonFileBytes), path.string(), /*comments=*/true);
-  return PrinterFromJson(j, path.string());
+  PrinterDescription p = PrinterFromJson(j, path.string());
+  p.file = path;
+  return p;
+}
+
+std::vector<std::pair<std::string, std::filesystem::path>> PrinterProfiles() {
+  std::vector<std::pair<std::string, std::filesystem::path>> out;
+  std::error_code ec;
+  const std::filesystem::path dir = DataFile("printers");
+  for (std::filesystem::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = ProfileName(it->path());
+    if (!name.empty() && it->is_regular_file(ec)) out.emplace_back(name, it->path());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+std::filesystem::path ResolvePrinterPath(const std::string& name_or_file) {
+  // A path (a folder in it, a .json file, an existing file) is a file, even a missing one: the
+  // loader then names it.
+  const std::filesystem::path given(name_or_file);
+  std::error_code ec;
+  if (name_or_file.find('/') != std::string::npos || given.extension() == ".json" ||
+      std::filesystem::exists(given, ec))
+    return given;
+  std::string known;
+  for (const auto& [name, path] : PrinterProfiles()) {
+    if (name == name_or_file) return path;
+    known += (known.empty() ? "" : ", ") + name;
+  }
+  throw Error(
+      fmt::format("printer '{}': no such file, and no printer profile of that name (profiles: {}; "
+                  "`fusedep printers` describes them)",
+                  name_or_file, known.empty() ? "none found" : known));
+}
+
+PrinterDescription LoadPrinterByName(const std::string& name_or_file) {
+  return LoadPrinter(ResolvePrinterPath(name_or_file));
+}
+
+std::filesystem::path PrinterDataFile(const PrinterDescription& printer, const std::string& kind) {
+  const std::string& value = kind == "materials" ? printer.materials : printer.nozzle;
+  if (value.empty()) return {};
+  const bool is_name =
+      value.find('/') == std::string::npos && std::filesystem::path(value).extension() != ".json";
+  const std::filesystem::path path =
+      is_name ? DataFile(kind + "/" + value + ".json") : printer.file.parent_path() / value;
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec))
+    throw Error(fmt::format("{}: field '{}': {} does not exist", printer.file.string(),
+                            kind == "materials" ? "materials" : "nozzle", path.string()));
+  return path;
+}
+
+void CheckPrinterInputs(const PrinterDescription& printer, int count, const std::string& source) {
+  if (printer.inputs > 0 && count != printer.inputs)
+    throw Error(fmt::format(
+        "{} has {} materials, but the printer '{}' ({}) has {} inputs: give a materials file "
+        "with one material per input, in the order of the inputs (--materials)",
+        source, count, printer.name, printer.file.string(), printer.inputs));
 }
 
 void CheckPrintFits(const PrinterDescription& printer, int width, int height,

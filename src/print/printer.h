@@ -32,8 +32,30 @@
 //   mix_decimals        integer in [2, 8]        -      4        decimals of printed mix fractions
 //   bed_size            [x, y] > 0               mm     absent   when given, every move must stay
 //                                                                 inside [0, x] x [0, y]
+//   marlin_vtool        integer in [0, 15]       -      absent   commit each M163 mix with
+//                                                                 "M164 S<n>" (and select T<n>
+//                                                                 in the start code); absent:
+//                                                                 a bare M164 (the active tool)
+//   mix_units           "fraction" | "percent"   -      fraction Marlin's mix factors as
+//                                                                 fractions summing to 1, or as
+//                                                                 percentages summing to 100
+//                                                                 (RepRapFirmware: always
+//                                                                 fractions)
+//   inputs              integer in [2, 8]        -      absent   the hotend's filament inputs;
+//                                                                 the materials must number as
+//                                                                 many (absent: any number)
+//   materials           string                   -      absent   the materials file to use when
+//                                                                 none is given: a name in
+//                                                                 data/materials ("cmy-pla") or
+//                                                                 a path (relative to this file)
+//   nozzle              string                   -      absent   the same for the nozzle file
+//                                                                 (data/nozzles)
 //   name                string                   -      ""       shown in the G-code header
 //   notes               string or [string]       -      ""       free text for the reader; ignored
+//   sources             {key: string or [string]} -     absent   where each key's value comes
+//                                                                 from (a repository and path, a
+//                                                                 document) or "guess"; every key
+//                                                                 must be one of this table's
 //
 // Bounds (what a real machine needs, with room to spare; beyond them G-code fields would overflow):
 // pixel_pitch, line_width and layer_height at most kMaxBeadSize mm; filament_diameter in
@@ -46,6 +68,10 @@
 // Code is a string, an array of strings (lines), or an object {"marlin": code, "rrf": code}
 // (both keys required) so that one file serves both flavours (--gcode-flavor overrides the file's).
 // Any other key is an error (it is most likely a misspelt one). JSON comments are allowed.
+//
+// Profiles. The shipped printer files (data/printers/*.json) are named by their file name without
+// ".json" ("a20m"): every command that takes --printer takes such a name or a file
+// (ResolvePrinterPath), and `fusedep printers` lists them (PrinterProfiles).
 #pragma once
 #include <array>
 #include <cstddef>
@@ -53,6 +79,8 @@
 #include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace fusedep {
 
@@ -96,8 +124,14 @@ struct FlavoredCode {
   }
 };
 
+// Marlin's mix factors: fractions summing to 1, or percentages summing to 100 (ZONESTAR's Marlin
+// normalises only sums of at least 1 and documents 0 to 100; stock Marlin scales by the largest
+// factor, so either works there).
+enum class MixUnits { kFraction, kPercent };
+
 struct PrinterDescription {
   std::string name;
+  std::filesystem::path file;  // where it was loaded from (empty: not from a file)
   GcodeFlavor flavor = GcodeFlavor::kMarlin;
   double pixel_pitch = 0.4;                          // mm of path per pixel
   double line_width = 0.4;                           // mm
@@ -114,6 +148,11 @@ struct PrinterDescription {
   double travel_lift = 1.0;  // mm
   int mix_decimals = 4;
   std::optional<std::array<double, 2>> bed_size;  // mm
+  int marlin_vtool = -1;                          // -1: bare M164
+  MixUnits mix_units = MixUnits::kFraction;
+  int inputs = 0;         // 0: any number of materials
+  std::string materials;  // the file's "materials" as written (empty: none)
+  std::string nozzle;     // the file's "nozzle" as written (empty: none)
 
   // Filament cross-section in mm^2: pi (d/2)^2.
   double FilamentArea() const;
@@ -128,6 +167,20 @@ PrinterDescription PrinterFromJson(const nlohmann::json& json,
 
 // Reads and validates a printer file; throws Error naming the file (and field) on failure.
 PrinterDescription LoadPrinter(const std::filesystem::path& path);
+
+// The shipped printer profiles: name (file name without ".json") and path, sorted by name.
+std::vector<std::pair<std::string, std::filesystem::path>> PrinterProfiles();
+// `name_or_file` as a printer file: an existing file is itself; otherwise a profile's name. Throws
+// Error naming it and listing the profiles when it is neither.
+std::filesystem::path ResolvePrinterPath(const std::string& name_or_file);
+// LoadPrinter(ResolvePrinterPath(name_or_file)).
+PrinterDescription LoadPrinterByName(const std::string& name_or_file);
+// The materials (`kind` "materials") or nozzle ("nozzles") file a printer names: a name of a
+// shipped file (data/<kind>/<name>.json) or a path, relative to the printer file's folder. Empty
+// when the printer names none. Throws Error when it names one that does not exist.
+std::filesystem::path PrinterDataFile(const PrinterDescription& printer, const std::string& kind);
+// Throws Error unless `count` materials fit the printer's inputs (any count when it has none).
+void CheckPrinterInputs(const PrinterDescription& printer, int count, const std::string& source);
 
 // Checks, before any work, that a width x height px print fits this printer: inside the bed when
 // it has one, and with every coordinate within kMaxCoordinate and the filament it extrudes within

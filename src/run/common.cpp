@@ -60,4 +60,34 @@ Image LoadTargetImage(const std::string& path, int width) {
 
 std::filesystem::path DefaultPrinterPath() { return DataFile("printers/mixing-5.json"); }
 
+std::filesystem::path PrinterPathOption(const std::string& name_or_file) {
+  return name_or_file.empty() ? DefaultPrinterPath() : ResolvePrinterPath(name_or_file);
+}
+
+PrinterDescription LoadPrinterOption(const std::string& name_or_file) {
+  return LoadPrinter(PrinterPathOption(name_or_file));
+}
+
+void ApplyMarlinMixing(PrinterDescription& printer, const std::string& mode) {
+  if (mode.empty()) return;
+  try {
+    printer.marlin_mixing = ParseMarlinMixing(mode);
+  } catch (const Error& e) {
+    throw Error(fmt::format("--marlin-mixing: {}", e.what()));
+  }
+}
+
+std::filesystem::path MaterialsPathFor(const std::string& materials,
+                                       const PrinterDescription& printer) {
+  if (!materials.empty()) return materials;
+  const std::filesystem::path own = PrinterDataFile(printer, "materials");
+  return own.empty() ? DefaultMaterialsPath() : own;
+}
+
+Materials LoadMaterialsFor(const std::string& materials, const PrinterDescription& printer) {
+  const Materials m = LoadMaterials(MaterialsPathFor(materials, printer));
+  CheckPrinterInputs(printer, m.size(), m.source);
+  return m;
+}
+
 }  // namespace fusedep::run

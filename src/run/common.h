@@ -10,6 +10,7 @@
 #include "color/materials.h"
 #include "image/image.h"
 #include "print/nozzle.h"
+#include "print/printer.h"
 
 namespace fusedep::run {
 
@@ -60,5 +61,19 @@ GamutMap LoadGamut(const Materials& materials, const CommonOptions& options,
 Image LoadTargetImage(const std::string& path, int width);
 // The default printer description, data/printers/mixing-5.json.
 std::filesystem::path DefaultPrinterPath();
+// The printer of a --printer option: a profile's name or a file (print/printer.h
+// ResolvePrinterPath); empty: DefaultPrinterPath().
+std::filesystem::path PrinterPathOption(const std::string& name_or_file);
+PrinterDescription LoadPrinterOption(const std::string& name_or_file);
+// Sets the printer's Marlin mixing mode from --marlin-mixing when `mode` is not empty (Error
+// naming the option for a bad one).
+void ApplyMarlinMixing(PrinterDescription& printer, const std::string& mode);
+// The materials file of a command: `materials` (--materials) when given, else the printer's
+// (its "materials" key), else DefaultMaterialsPath().
+std::filesystem::path MaterialsPathFor(const std::string& materials,
+                                       const PrinterDescription& printer);
+// The materials of a command run on `printer` (MaterialsPathFor), checked against the printer's
+// inputs (CheckPrinterInputs).
+Materials LoadMaterialsFor(const std::string& materials, const PrinterDescription& printer);
 
 }  // namespace fusedep::run

@@ -333,15 +333,15 @@ EvalResult RunEval(const EvalOptions& a, const Callbacks& callbacks) {
   const fs::path out = a.output;
   if (!fs::is_directory(a.images)) throw Error(fmt::format("--images {}: not a folder", a.images));
   const fs::path curve = CurveOf(a);
-  const Materials materials = LoadMaterialsOption(a.common);
+  const PrinterDescription printer = LoadPrinterOption(a.printer);
+  const Materials materials = LoadMaterialsFor(a.common.materials, printer);
   CheckNozzle(a.nozzle, materials);
-  const fs::path printer_file = a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer);
 
   EvalResult result;
   EvalReport& report = result.report;
   report.width = a.width;
   int& skipped = result.skipped;
-  const double layer_height_mm = LoadPrinter(printer_file).layer_height;
+  const double layer_height_mm = printer.layer_height;
   EvalContext ctx{a, callbacks,
                   MakeEvalPlanners(a, materials, layer_height_mm, callbacks, report, skipped),
                   layer_height_mm, materials.optics};
@@ -356,7 +356,7 @@ EvalResult RunEval(const EvalOptions& a, const Callbacks& callbacks) {
   std::optional<GamutMap> cmy_gamut;
   if (has_cmy) cmy_gamut.emplace(LoadGamut(SublayerMaterials(materials), a.common, callbacks));
   if (a.cmy_copies) AddCmyCopies(images, *cmy_gamut);
-  report.settings = EvalSettings(a, materials, printer_file);
+  report.settings = EvalSettings(a, materials, printer.file);
   fs::create_directories(out / "figures");
 
   const double total = static_cast<double>(images.size() * ctx.planners.size());

@@ -19,7 +19,7 @@ struct EvalOptions {
   std::string run;       // a training run folder whose curve.svg the page shows; may be empty
   int width = 0;
   int inset = 0;            // side of the zoomed region in px; 0: a fifth of the smaller side
-  std::string printer;      // empty: DefaultPrinterPath() (its layer height)
+  std::string printer;      // a profile or a file; empty: DefaultPrinterPath() (its layer height)
   bool cmy_copies = false;  // also evaluate each image's CMY-mapped copy
   NozzleParams nozzle;
   ControllerOptions planner_options;

@@ -53,10 +53,11 @@ struct PrintInputs {
 PrintInputs LoadInputs(const PrintOptions& a) {
   PrintInputs in;
   in.source = LoadTargetImage(a.image, a.width);
-  in.materials = LoadMaterialsOption(a.common);
-  CheckNozzle(a.nozzle, in.materials);
-  in.printer_file = a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer);
+  in.printer_file = PrinterPathOption(a.printer);
   in.printer = LoadPrinter(in.printer_file);
+  ApplyMarlinMixing(in.printer, a.marlin_mixing);
+  in.materials = LoadMaterialsFor(a.common.materials, in.printer);
+  CheckNozzle(a.nozzle, in.materials);
   in.flavor = a.gcode_flavor.empty() ? in.printer.flavor : ParseGcodeFlavor(a.gcode_flavor);
   in.planner = MakePlanner(a.planner, a.planner_options);
   // Fail before the work, not after it: the bed, and G-code fields that would overflow.

@@ -19,8 +19,9 @@ struct PrintOptions {
   std::string output = "out";
   std::string planner;  // a name of PlannerNames()
   int width = 0;
-  std::string printer;       // empty: DefaultPrinterPath()
-  std::string gcode_flavor;  // empty: the printer file's
+  std::string printer;        // a profile's name or a file; empty: DefaultPrinterPath()
+  std::string gcode_flavor;   // empty: the printer file's
+  std::string marlin_mixing;  // empty: the printer file's marlin_mixing
   NozzleParams nozzle;
   ControllerOptions planner_options;
   CommonOptions common;
