@@ -10,6 +10,7 @@
 #include "print/printer.h"
 #include "support/gcode_reader.h"
 #include "support/painted_gcode.h"
+#include "support/printer_profiles.h"
 #include "support/run_cli.h"
 #include "support/temp_dir.h"
 #include "util/files.h"
@@ -19,14 +20,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::PaintData;
+using testing::ProfileNames;
+using testing::ProfileTestName;
 using testing::Quote;
 using testing::RunFusedep;
-
-std::vector<std::string> ProfileNames() {
-  std::vector<std::string> names;
-  for (const auto& [name, path] : PrinterProfiles()) names.push_back(name);
-  return names;
-}
 
 class CliProfile : public ::testing::TestWithParam<std::string> {
  protected:
@@ -106,13 +103,6 @@ TEST_P(CliProfile, PrintsAndPaintsByName) {
   EXPECT_GT(mixed, 0);
   const auto pm = nlohmann::json::parse(ReadFile(painted / "metrics.json"));
   EXPECT_EQ(pm["filament_mm"].size(), static_cast<std::size_t>(n));
-}
-
-std::string ProfileTestName(const ::testing::TestParamInfo<std::string>& param) {
-  std::string s = param.param;
-  for (char& c : s)
-    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
-  return s;
 }
 
 INSTANTIATE_TEST_SUITE_P(Shipped, CliProfile, ::testing::ValuesIn(ProfileNames()), ProfileTestName);

@@ -18,6 +18,7 @@
 #include "print/path.h"
 #include "print/printer.h"
 #include "support/gcode_reader.h"
+#include "support/random_commands.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -26,6 +27,7 @@ namespace {
 using testing::CheckFootprints;
 using testing::FootprintReport;
 using testing::FootprintTarget;
+using testing::JumpyCommands;
 using testing::ParsedMove;
 using testing::ParsedProgram;
 
@@ -62,21 +64,6 @@ Mixtures SmoothCommands(std::size_t steps, int n, double step_size, std::uint32_
   Normalise(u.row(0));
   for (std::size_t t = 1; t < steps; ++t) {
     for (int i = 0; i < n; ++i) u.row(t)[i] = u.row(t - 1)[i] + noise(rng);
-    Normalise(u.row(t));
-  }
-  return u;
-}
-
-// Independent random mixes, with some exact zeros (few or no merges).
-Mixtures JumpyCommands(std::size_t steps, int n, std::uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::exponential_distribution<double> expo(1.0);
-  std::bernoulli_distribution zero(0.3);
-  Mixtures u(steps, n);
-  for (std::size_t t = 0; t < steps; ++t) {
-    for (int i = 0; i < n; ++i) u.row(t)[i] = zero(rng) ? 0.0 : expo(rng);
-    if (std::all_of(u.row(t).begin(), u.row(t).end(), [](double v) { return v == 0; }))
-      u.row(t)[static_cast<std::size_t>(t % n)] = 1.0;
     Normalise(u.row(t));
   }
   return u;

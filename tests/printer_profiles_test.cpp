@@ -3,6 +3,8 @@
 // (and in the others it offers) as firmware runs it: the mix in force on every pixel, the
 // extrusion, the geometry (tests/support/gcode_reader.h), and the dialect's own rules (M164's
 // virtual tool, factors summing to 1 or to 100, M567's tool).
+#include "support/printer_profiles.h"
+
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
@@ -20,6 +22,7 @@
 #include "print/path.h"
 #include "print/printer.h"
 #include "support/gcode_reader.h"
+#include "support/random_commands.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
@@ -32,28 +35,10 @@ using testing::CheckFootprints;
 using testing::FootprintReport;
 using testing::FootprintTarget;
 using testing::GcodeCommand;
+using testing::JumpyCommands;
 using testing::ParseGcodeLine;
-
-std::vector<std::string> ProfileNames() {
-  std::vector<std::string> names;
-  for (const auto& [name, path] : PrinterProfiles()) names.push_back(name);
-  return names;
-}
-
-// Independent random mixes, a third of the fractions exactly 0 (few merges).
-Mixtures JumpyCommands(std::size_t steps, int n, std::uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::exponential_distribution<double> expo(1.0);
-  std::bernoulli_distribution zero(0.3);
-  Mixtures u(steps, n);
-  for (std::size_t t = 0; t < steps; ++t) {
-    double s = 0;
-    for (int i = 0; i < n; ++i) s += u.row(t)[i] = zero(rng) ? 0.0 : expo(rng);
-    if (s == 0) u.row(t)[t % n] = s = 1.0;
-    for (int i = 0; i < n; ++i) u.row(t)[i] /= s;
-  }
-  return u;
-}
+using testing::ProfileNames;
+using testing::ProfileTestName;
 
 TEST(PrinterProfiles, TheHotendsPeopleOwnAreShipped) {
   const std::vector<std::string> names = ProfileNames();
@@ -206,13 +191,6 @@ TEST_P(Profile, GcodeReadsBackInItsDialect) {
       EXPECT_TRUE(mix.commits.empty());
     }
   }
-}
-
-std::string ProfileTestName(const ::testing::TestParamInfo<std::string>& param) {
-  std::string s = param.param;
-  for (char& c : s)
-    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
-  return s;
 }
 
 INSTANTIATE_TEST_SUITE_P(Shipped, Profile, ::testing::ValuesIn(ProfileNames()), ProfileTestName);
