@@ -146,6 +146,36 @@ TEST(CalibNozzle, CleanRenderGivesBackItsVolumes) {
   }
 }
 
+// The plate's lead-in is planned: from the chamber's start (the nozzle's default mixture, equal
+// parts) its first purge strip brings the chamber to the lightest material before the base, and
+// the base is laid in it, as long as the nozzle's dead + 6 mixing volume is within the plate's
+// lag volume (20 mm^3 / 1.25 here); a nozzle of more lag leaves the start's mix in the base.
+TEST(CalibNozzle, TheFirstPurgeFlushesTheChamberFromItsStart) {
+  const PlateLayout& l = Layout();
+  ASSERT_GE(l.strokes.size(), 2u);
+  ASSERT_EQ(l.strokes[0].section, "purge: " + l.materials[l.lightest]);
+  const auto lightest = static_cast<std::size_t>(l.lightest);
+  // Dead + 6 mixing: 4 + 6 x 2 = 16 mm^3 = 20 / 1.25 (flushed to within e^-6 = 0.25 %); and
+  // 10 + 6 x 5 = 40 mm^3, twice the plate's lag.
+  for (const auto& [nozzle, flushed] : {std::pair{VolumeNozzle{"", 2.0, 4.0, {}}, true},
+                                        {VolumeNozzle{"", 5.0, 10.0, {}}, false}}) {
+    SCOPED_TRACE(nozzle.dead_volume);
+    const PlateDeposit d = SimulatePlate(l, nozzle, 0.2);
+    const auto purge_end = static_cast<std::size_t>(l.strokes[0].Length() / d.step) - 1;
+    const auto base_end =
+        static_cast<std::size_t>((l.strokes[0].Length() + l.strokes[1].Length()) / d.step) - 1;
+    EXPECT_NEAR(d.chamber.row(0)[lightest], 1.0 / l.materials.size(), 1e-3);  // the start: even
+    double worst = 1;
+    for (std::size_t t = purge_end; t <= base_end; ++t)
+      worst = std::min(worst, d.chamber.row(t)[lightest]);
+    // (40 mm^3 of lag: the purge's 26 mm^3 leave e^-(26 - 10) / 5 = 4 % of the start, 0.967.)
+    if (flushed)
+      EXPECT_GT(worst, 1 - std::exp(-6.0) - 1e-3);
+    else
+      EXPECT_LT(worst, 1 - std::exp(-6.0) - 1e-3);
+  }
+}
+
 class CalibNozzleDegraded : public ::testing::TestWithParam<Degradation> {};
 
 TEST_P(CalibNozzleDegraded, FitRecoversBothVolumesWithinTenPercent) {
