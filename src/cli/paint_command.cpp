@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "cli/progress.h"
 #include "paint/paint.h"
 #include "print/printer.h"
@@ -27,10 +28,12 @@ struct PaintArgs {
   std::string nozzle;
   std::string printer;
   std::string flavor;
+  std::string marlin_mixing;
   std::vector<std::string> visibility;
   double step_volume = 0;
   double merge_tolerance = -1;
   int preview_px = 360;
+  bool no_start_purge = false;
   ControllerOptions controller_options;
   CommonOptions common;
 };
@@ -52,9 +55,10 @@ void RunPaint(const PaintArgs& a) {
   const Toolpath toolpath = LoadToolpath(a.gcode, [&](double f) { bars("read", f); });
   bars.Finish();
   const auto source = MakeColorSource(a.color, ObjectBox(toolpath));
-  const Materials materials = LoadMaterialsOption(a.common);
-  const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
-  const PrinterDescription printer = LoadPrinter(run::PrinterPath(a.printer));
+  PrinterDescription printer = run::LoadPrinterOption(a.printer);
+  run::ApplyMarlinMixing(printer, a.marlin_mixing);
+  const Materials materials = run::LoadMaterialsFor(a.common.materials, printer);
+  const VolumeNozzle nozzle = LoadVolumeNozzle(NozzlePathFor(a.nozzle, printer));
   const GcodeFlavor flavor = a.flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.flavor);
   PaintSettings s;
   s.planner = a.planner;
@@ -67,6 +71,12 @@ void RunPaint(const PaintArgs& a) {
   s.filament_diameter = printer.filament_diameter;
   s.preview_px = a.preview_px;
   s.threads = a.common.threads;
+  s.start_purge.enabled = !a.no_start_purge;
+  s.start_purge.line_width = printer.line_width;
+  s.start_purge.layer_height = printer.layer_height;
+  s.start_purge.travel_feed = printer.travel_speed * 60.0;
+  s.start_purge.lift = printer.travel_lift;
+  s.start_purge.bed_size = printer.bed_size;
   for (const std::string& p : [&] {
          auto all = s.baselines;
          all.push_back(s.planner);
@@ -92,6 +102,11 @@ void RunPaint(const PaintArgs& a) {
       r.metrics.value("de76_mean", 0.0), r.metrics.value("de76_p95", 0.0),
       r.metrics.value("de2000_mean", 0.0), static_cast<long long>(r.metrics.value("steps", 0)),
       static_cast<long long>(r.metrics.value("moves_added", 0)));
+  const auto& purge = r.metrics.at("start_purge");
+  if (purge.value("added_volume_mm3", 0.0) > 0)
+    std::printf("  start purge: %.1f mm^3 added (the hidden lead-in held %.1f of %.1f mm^3)\n",
+                purge.value("added_volume_mm3", 0.0), purge.value("hidden_volume_mm3", 0.0),
+                purge.value("needed_volume_mm3", 0.0));
   for (const auto& b : r.metrics.at("baselines"))
     std::printf("  %s: visible DeltaE76 mean %.2f (p95 %.2f), DeltaE2000 mean %.2f\n",
                 b.value("planner", "").c_str(), b.value("de76_mean", 0.0), b.value("de76_p95", 0.0),
@@ -116,12 +131,13 @@ void RegisterPaintCommand(CLI::App& app) {
   cmd->add_option("--compare", args->compare,
                   "Planners scored besides it, comma-separated (e.g. naive,delay)");
   cmd->add_option("--nozzle", args->nozzle,
-                  "Nozzle file (mixing and dead volume, mm^3); default: " + DefaultNozzlePath());
+                  "Nozzle file (mixing and dead volume, mm^3); default: the printer's, else " +
+                      DefaultNozzlePath());
   cmd->add_option("--printer", args->printer,
-                  "Printer description, a file or the name of one in data/printers (flavour, "
-                  "mixing mode, filament, merge tolerance); default: " +
-                      DefaultPrinterPath().string());
+                  PrinterOptionHelp("flavour, mixing mode, filament, merge tolerance, bed, "
+                                    "materials and nozzle files"));
   cmd->add_option("--flavor", args->flavor, "marlin or rrf: overrides the printer file's");
+  AddMarlinMixingOption(cmd, args->marlin_mixing);
   cmd->add_option("--visibility", args->visibility,
                   "feature=weight overrides of the visibility weights (repeatable; e.g. "
                   "infill=0.2)");
@@ -135,6 +151,9 @@ void RegisterPaintCommand(CLI::App& app) {
       ->check(CLI::Range(0.0, 0.999));
   cmd->add_option("--preview-size", args->preview_px, "Side of one preview panel, px")
       ->check(CLI::Range(32, 4096));
+  cmd->add_flag("--no-start-purge", args->no_start_purge,
+                "Add no purge line when the hidden lead-in (skirt, brim, purge lines, inner walls "
+                "before the first visible wall) is shorter than the nozzle's lag (docs/paint.md)");
   AddControllerOptions(cmd, args->controller_options);
   AddCommonOptions(cmd, args->common);
   cmd->callback([args] {

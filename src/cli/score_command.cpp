@@ -7,6 +7,7 @@
 #include <optional>
 
 #include "cli/common.h"
+#include "cli/printers.h"
 #include "cli/progress.h"
 #include "paint/score.h"
 #include "print/printer.h"
@@ -38,9 +39,9 @@ void RunScore(const ScoreArgs& a) {
   const Toolpath toolpath = LoadToolpath(a.gcode, [&](double f) { bars("read", f); });
   bars.Finish();
   const auto source = a.color.empty() ? nullptr : MakeColorSource(a.color, ObjectBox(toolpath));
-  const Materials materials = LoadMaterialsOption(a.common);
-  const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
-  const PrinterDescription printer = LoadPrinter(run::PrinterPath(a.printer));
+  const PrinterDescription printer = run::LoadPrinterOption(a.printer);
+  const Materials materials = run::LoadMaterialsFor(a.common.materials, printer);
+  const VolumeNozzle nozzle = LoadVolumeNozzle(NozzlePathFor(a.nozzle, printer));
   ScoreSettings s;
   s.visibility = ParseVisibility(a.visibility);
   s.step_volume = a.step_volume;
@@ -105,9 +106,8 @@ void RegisterScoreCommand(CLI::App& app) {
   cmd->add_option("--nozzle", args->nozzle,
                   "Nozzle file (mixing and dead volume, mm^3); default: " + DefaultNozzlePath());
   cmd->add_option("--printer", args->printer,
-                  "Printer description, a file or the name of one in data/printers (filament, "
-                  "flavour for files with T-codes only, RRF tool); default: " +
-                      DefaultPrinterPath().string());
+                  PrinterOptionHelp("filament, flavour for files with T-codes only, RRF tool, "
+                                    "materials and nozzle files"));
   cmd->add_option("--flavor", args->flavor,
                   "marlin or rrf: how to read the mix commands (default: the file's own)");
   cmd->add_option("--visibility", args->visibility,

@@ -41,9 +41,25 @@ std::pair<double, double> WeightedMedianP95(std::vector<std::pair<float, float>>
 }
 
 nlohmann::json ScoreJson(const PaintScore& s) {
+  nlohmann::json layers = nlohmann::json::array();
+  for (double v : s.layer_de76) layers.push_back(FiniteOrNull(v));
   nlohmann::json j = VisibleErrorJson(s);
   j["planner"] = s.planner;
+  j["layer_de76"] = std::move(layers);
   j["plan_seconds"] = s.plan_seconds;
+  return j;
+}
+
+nlohmann::json PurgeJson(const StartPurge& p, bool enabled) {
+  nlohmann::json j = {{"enabled", enabled},
+                      {"hidden_volume_mm3", p.hidden_volume},
+                      {"needed_volume_mm3", p.needed_volume},
+                      {"added_volume_mm3", p.added_volume}};
+  if (p.before_line >= 0) {
+    j["rows"] = p.rows;
+    j["x_mm"] = {p.x0, p.x1};
+    j["y_mm"] = {p.y0, p.y1};
+  }
   return j;
 }
 
@@ -172,10 +188,16 @@ PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
   return s;
 }
 
-PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
+PaintResult Paint(const Toolpath& original, const ColorSource& source, const GamutMap& gamut,
                   const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
                   const PaintSettings& settings_in, const PaintProgressFn& progress) {
   const auto started = Clock::now();
+  StartPurgeOptions purge_options = settings_in.start_purge;
+  purge_options.filament_diameter = settings_in.filament_diameter;
+  const StartPurge purge = PlanStartPurge(original, settings_in.visibility, nozzle, purge_options);
+  Toolpath purged;
+  if (purge.before_line >= 0) purged = ReadToolpath(WithStartPurge(original, purge));
+  const Toolpath& path = purge.before_line >= 0 ? purged : original;
   auto report = [&](const std::string& stage, double f) {
     if (progress) progress(stage, f);
   };
@@ -249,6 +271,7 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
       WrittenMixes(scores[0].commands, settings.merge_tolerance, settings.dialect.decimals),
       settings.planner, layers);
   j["written"] = VisibleErrorJson(written);
+  j["start_purge"] = PurgeJson(purge, purge_options.enabled);
   nlohmann::json base = nlohmann::json::array();
   for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
   j["baselines"] = base;
