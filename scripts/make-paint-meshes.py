@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Writes the meshes of fusedep paint's tests and demo (ASCII STL, mm): a box, a cylinder and a
-vase (a cylinder whose radius swells with height), and the larger demo vase.
+vase (a cylinder whose radius swells with height), a mushroom (a thin stem under a wide cap: the
+cap overhangs, so it slices with supports), and the larger demo vase.
 Usage: make-paint-meshes.py OUT_DIR"""
 import math
 import os
@@ -61,6 +62,8 @@ def main():
           revolved(lambda z: 7.0, 4.0, 1, 48))
     write(os.path.join(out, "vase.stl"), "vase",
           revolved(lambda z: 6.0 + 2.0 * math.sin(math.pi * z / 8.0), 8.0, 16, 48))
+    write(os.path.join(out, "mushroom.stl"), "mushroom",
+          revolved(lambda z: 3.0 if z < 2.9 else 7.0, 4.0, 8, 48))
     write(os.path.join(out, "demo-vase.stl"), "demo_vase",
           revolved(lambda z: 11.0 + 3.0 * math.sin(math.pi * z / 20.0), 30.0, 10, 48))
 

@@ -135,6 +135,52 @@ TEST(PaintToolpath, BadInputIsAnErrorNamingTheLine) {
   EXPECT_EQ(ErrorOf("M83\nG1 X1 E1\nM82\nG1 X5\n"), "");
 }
 
+// PrusaSlicer's tool change without a wipe tower: T0 retracts 10 mm and stays retracted while T1
+// prints; T1's own retraction and unretraction pay back only T1's; back on T0, its 10 mm come back.
+TEST(PaintToolpath, RetractionsArePerTool) {
+  const Toolpath tp = ReadToolpath(
+      "M83\nM104 S200 T0 ; set temperature\nM104 S200 T1\nT0\nG1 X1 Y1 E2\nG1 E-10 F2400\nT1\n"
+      "G1 E-.8\nG1 X2 Y2\nG1 E.8\nG1 X3 Y2 E1.5\nG1 E-10\nT0\nG1 X4 Y4\nG1 E10\nG1 X5 Y4 E0.5\n");
+  ASSERT_EQ(tp.moves.size(), 10u);
+  EXPECT_EQ(tp.moves[0].tool, 0);
+  EXPECT_DOUBLE_EQ(tp.moves[4].deposit, 0);    // T1's unretraction pays back T1's 0.8
+  EXPECT_DOUBLE_EQ(tp.moves[5].deposit, 1.5);  // T1's extrusion is all new material
+  EXPECT_EQ(tp.moves[5].tool, 1);
+  EXPECT_DOUBLE_EQ(tp.moves[8].deposit, 0);  // T0's unretraction
+  EXPECT_DOUBLE_EQ(tp.moves[9].deposit, 0.5);
+  EXPECT_EQ(tp.ToolsUsed(), 3u);
+  // The tool lines: two temperatures before any change, then three changes with the retraction
+  // balance the one extruder needs (outgoing tool's pending retraction less the incoming one's).
+  ASSERT_EQ(tp.tool_lines.size(), 5u);
+  EXPECT_EQ(tp.tool_lines[0].kind, ToolLine::kTemperature);
+  EXPECT_EQ(tp.tool_lines[0].tool, 0);
+  EXPECT_EQ(tp.Line(1).substr(tp.tool_lines[0].word_begin,
+                              tp.tool_lines[0].word_end - tp.tool_lines[0].word_begin),
+            "T0");
+  EXPECT_EQ(tp.tool_lines[1].tool, 1);
+  EXPECT_EQ(tp.tool_lines[1].active, 0);
+  EXPECT_EQ(tp.tool_lines[2].kind, ToolLine::kChange);
+  EXPECT_DOUBLE_EQ(tp.tool_lines[2].balance, 0);
+  EXPECT_EQ(tp.tool_lines[3].line, 6);
+  EXPECT_DOUBLE_EQ(tp.tool_lines[3].balance, 10);  // T0 left 10 mm back, T1 nothing
+  EXPECT_DOUBLE_EQ(tp.tool_lines[4].balance, 0);   // T1 left 10 mm back, T0 10 mm
+  EXPECT_TRUE(tp.tool_lines[4].relative_e);
+}
+
+TEST(PaintToolpath, HomingForgetsThePositionUntilAMoveSetsIt) {
+  const Toolpath tp = ReadToolpath(
+      "M83\nG1 X5 Y5\nG1 X6 E1\nG28 X\nG1 Y7 E1\nG1 X1 E1\nG1 X2 E1\nG28\nG92 X0 Y0\nG1 X1 E1\n"
+      "G28 Z\nG1 X2 E1\n");
+  ASSERT_EQ(tp.moves.size(), 7u);
+  EXPECT_FALSE(tp.moves[0].xy_known);  // starts where nothing was set
+  EXPECT_TRUE(tp.moves[1].xy_known);
+  EXPECT_FALSE(tp.moves[2].xy_known);  // after G28 X
+  EXPECT_FALSE(tp.moves[3].xy_known);  // ends at a known X but starts at the home position
+  EXPECT_TRUE(tp.moves[4].xy_known);
+  EXPECT_TRUE(tp.moves[5].xy_known);  // G92 sets the position
+  EXPECT_TRUE(tp.moves[6].xy_known);  // G28 Z keeps X and Y
+}
+
 TEST(PaintToolpath, FeatureNamesRoundTrip) {
   for (int k = 0; k < static_cast<int>(Feature::kCount); ++k)
     EXPECT_STRNE(FeatureName(static_cast<Feature>(k)), "");

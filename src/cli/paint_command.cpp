@@ -20,7 +20,7 @@ namespace fs = std::filesystem;
 
 struct PaintArgs {
   std::string gcode;
-  std::string color;
+  std::vector<std::string> color;
   std::string output;
   std::string planner = "delay";
   std::string compare;
@@ -73,7 +73,7 @@ void RunPaint(const PaintArgs& a) {
   PaintBars bars;
   const Toolpath toolpath = LoadToolpath(a.gcode, [&](double f) { bars("read", f); });
   bars.Finish();
-  const auto source = MakeColorSource(a.color, ObjectBox(toolpath));
+  const PaintColors colors = MakePaintColors(toolpath, a.color);
   const Materials materials = LoadMaterialsOption(a.common);
   const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
   const fs::path printer_file = a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer);
@@ -98,9 +98,10 @@ void RunPaint(const PaintArgs& a) {
     MakeController(p, s.controller);  // an unknown planner fails before the work
   const GamutMap gamut = LoadGamut(materials, a.common);
 
-  const PaintResult r = Paint(toolpath, *source, gamut, materials.Names(), nozzle, s,
+  const PaintResult r = Paint(toolpath, colors, gamut, materials.Names(), nozzle, s,
                               [&](const std::string& stage, double f) { bars(stage, f); });
   bars.Finish();
+  for (const std::string& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
 
   const fs::path dir = a.output;
   std::error_code ignored;
@@ -131,10 +132,11 @@ void RegisterPaintCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "paint", "Colour a sliced object: plan the mix along a slicer's G-code and write it back");
   cmd->add_option("MODEL", args->gcode, "G-code from PrusaSlicer, OrcaSlicer or Cura")->required();
-  cmd->add_option(
-         "--color", args->color,
-         "Colour source: gradient:z:C1,C2[,..], gradient:DX,DY,DZ:C1,C2[,..] or "
-         "image:FILE[:-y|+y|-x|+x|+z|-z|cylinder] or mesh:FILE.obj[:DX,DY,DZ] (docs/paint.md)")
+  cmd->add_option("--color", args->color,
+                  "Colour source: gradient:z:C1,C2[,..], gradient:DX,DY,DZ:C1,C2[,..], "
+                  "image:FILE[:-y|+y|-x|+x|+z|-z|cylinder], mesh:FILE.obj[:DX,DY,DZ] or "
+                  "tool[:C0,C1,..]; NAME=SOURCE for one object of a plate (repeatable; "
+                  "docs/paint.md)")
       ->required();
   cmd->add_option("-o,--output", args->output, "Output folder")->required()->check(NonEmptyPath());
   cmd->add_option("--planner", args->planner, "optimal, delay, naive or learned")

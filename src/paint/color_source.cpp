@@ -142,9 +142,54 @@ class Projected : public ColorSource {
   std::vector<float> linear_;
 };
 
+// Colour by tool: a colour per tool, the same everywhere.
+class ByTool : public ColorSource {
+ public:
+  explicit ByTool(std::vector<Vec> colors) : colors_(std::move(colors)) {}
+  Vec At(const Vec& p) const override { return AtTool(p, 0); }
+  Vec AtTool(const Vec&, int tool) const override {
+    return colors_[static_cast<std::size_t>(std::clamp<int>(tool, 0, colors_.size() - 1))];
+  }
+  Vec View() const override { return {0, -1, 0}; }
+
+ private:
+  std::vector<Vec> colors_;
+};
+
+std::unique_ptr<ColorSource> MakeToolSource(const std::string& rest, const std::string& spec,
+                                            const ToolContext& tools) {
+  std::vector<std::string> given = tools.slicer_colors;
+  const bool from_option = !rest.empty();
+  if (from_option) given = Split(rest, ',');
+  std::vector<Vec> colors;
+  int highest = 0;
+  for (int t = 0; t < 32; ++t)
+    if (tools.tools_used >> t & 1u) highest = t;
+  for (int t = 0; t <= highest; ++t) {
+    const bool used = tools.tools_used >> t & 1u;
+    const std::string c = static_cast<std::size_t>(t) < given.size() ? given[t] : "";
+    if (c.empty() && used)
+      throw Error(fmt::format(
+          "--color {}: no colour for tool T{} ({}); give one per tool: tool:#rrggbb,#rrggbb,...",
+          spec, t,
+          from_option ? fmt::format("{} given", given.size())
+                      : (given.empty() ? std::string("the G-code names no tool colours")
+                                       : fmt::format("the G-code names {}", given.size()))));
+    colors.push_back(c.empty() ? Vec{1, 1, 1} : ParseHex(c, spec));
+  }
+  return std::make_unique<ByTool>(std::move(colors));
+}
+
 }  // namespace
 
-std::unique_ptr<ColorSource> MakeColorSource(const std::string& spec, const Box& box) {
+bool IsColorSourceSpec(const std::string& spec) {
+  for (const char* kind : {"gradient:", "image:", "mesh:", "tool:"})
+    if (spec.rfind(kind, 0) == 0) return true;
+  return spec == "tool";
+}
+
+std::unique_ptr<ColorSource> MakeColorSource(const std::string& spec, const Box& box,
+                                             const ToolContext& tools) {
   const auto colon = spec.find(':');
   const std::string kind = spec.substr(0, colon);
   const std::string rest = colon == std::string::npos ? "" : spec.substr(colon + 1);
@@ -194,10 +239,11 @@ std::unique_ptr<ColorSource> MakeColorSource(const std::string& spec, const Box&
     return std::make_unique<Projected>(LoadImage(file), view, box);
   }
   if (kind == "mesh") return MakeMeshSource(rest, box, spec);
+  if (kind == "tool") return MakeToolSource(rest, spec, tools);
   throw Error(
       fmt::format("--color {}: unknown colour source '{}' (valid: gradient:z:C1,C2, "
                   "gradient:DX,DY,DZ:C1,C2, image:FILE[:-y|+y|-x|+x|+z|-z|cylinder], "
-                  "mesh:FILE.obj[:DX,DY,DZ])",
+                  "mesh:FILE.obj[:DX,DY,DZ], tool[:C0,C1,..])",
                   spec, kind));
 }
 

@@ -344,7 +344,7 @@ std::array<double, 3> FitMesh(const TexturedMesh& mesh, const Box& object,
     off = *offset;
   } else {
     for (int i = 0; i < 2; ++i) off[i] = 0.5 * (object.lo[i] + object.hi[i] - m.lo[i] - m.hi[i]);
-    off[2] = -m.lo[2];  // on the bed
+    off[2] = object.floor - m.lo[2];  // on the object's floor: the bed, or a raft
   }
   auto tolerance = [](double a, double b) {
     return std::max(kMeshFitAbsolute, kMeshFitRelative * std::max(a, b));

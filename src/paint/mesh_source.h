@@ -19,7 +19,8 @@
 //
 // Placement: the mesh is moved into machine coordinates by an offset (mesh + offset = machine).
 // Without one given, the mesh's bounding box is centred on the G-code object's in x and y and its
-// bottom put on the bed (z = 0), as a slicer places an object. Either way the sizes must match
+// bottom put on the object's floor (Box::floor: the bed, z = 0, or the top of a raft), as a
+// slicer places an object. Either way the sizes must match
 // (kMeshFitTolerance): x and y sizes (the G-code's extrusion centre lines lie about half a line
 // width inside the surface), and the mesh's top against the G-code's top layer.
 #pragma once

@@ -12,6 +12,7 @@
 #include "fusedep/version.h"
 #include "image/image.h"
 #include "paint/preview.h"
+#include "paint/slicer_markers.h"
 #include "print/nozzle.h"
 #include "util/clock.h"
 #include "util/error.h"
@@ -143,13 +144,80 @@ PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
   return s;
 }
 
-PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
-                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
-                  const PaintSettings& settings_in, const PaintProgressFn& progress) {
+namespace {
+
+nlohmann::json BoxJson(const Box& b) {
+  return {
+      {"lo", {b.lo[0], b.lo[1], b.lo[2]}}, {"hi", {b.hi[0], b.hi[1], b.hi[2]}}, {"floor", b.floor}};
+}
+
+// What the frames were and where each one's colour came from.
+nlohmann::json FramesJson(const ObjectFrames& frames, const std::vector<std::string>& specs) {
+  nlohmann::json out = nlohmann::json::array();
+  for (std::size_t f = 0; f < frames.frames.size(); ++f) {
+    nlohmann::json j = BoxJson(frames.frames[f].box);
+    j["name"] = frames.frames[f].name;
+    j["color"] = f < specs.size() ? specs[f] : std::string();
+    j["moves"] = frames.frames[f].moves;
+    out.push_back(j);
+  }
+  return out;
+}
+
+struct PaintRun {
+  const Toolpath& path;
+  const ObjectFrames& frames;
+  const std::vector<const ColorSource*>& sources;
+  const std::vector<std::string>& specs;
+};
+
+nlohmann::json Metrics(const PaintRun& run, const std::vector<PaintScore>& scores,
+                       const PaintSteps& steps, const PaintSettings& settings,
+                       const VolumeNozzle& nozzle, const NozzleParams& step_nozzle,
+                       const PaintWriteStats& stats, const std::vector<std::string>& material_names,
+                       int layers) {
+  nlohmann::json j = ScoreJson(scores[0]);
+  j["visible_steps"] =
+      std::count_if(steps.weight.begin(), steps.weight.end(), [](float w) { return w > 0; });
+  j["steps"] = steps.count;
+  j["step_volume_mm3"] = settings.step_volume;
+  j["nozzle"] = {{"name", nozzle.name},
+                 {"mixing_volume_mm3", nozzle.mixing_volume},
+                 {"dead_volume_mm3", nozzle.dead_volume},
+                 {"xi", step_nozzle.xi},
+                 {"delay_steps", step_nozzle.delay}};
+  j["moves"] = run.path.moves.size();
+  j["moves_split"] = stats.moves_split;
+  j["moves_added"] = stats.moves_added;
+  j["mix_changes"] = stats.mix_changes;
+  nlohmann::json filament = nlohmann::json::object();
+  for (std::size_t i = 0; i < material_names.size(); ++i)
+    filament[material_names[i]] = stats.filament_mm[i];
+  j["filament_mm"] = filament;
+  j["print_seconds"] = PrintSeconds(run.path);
+  j["layers"] = layers;
+  j["frames"] = FramesJson(run.frames, run.specs);
+  j["tools"] = {{"used", run.path.ToolsUsed()},
+                {"one_extruder", UsesSeveralTools(run.path)},
+                {"tool_changes_removed", stats.tool_changes},
+                {"temperature_lines_rewritten", stats.tool_lines}};
+  nlohmann::json warnings = nlohmann::json::array();
+  for (const std::string& w : run.frames.warnings) warnings.push_back(w);
+  j["warnings"] = warnings;
+  nlohmann::json base = nlohmann::json::array();
+  for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
+  j["baselines"] = base;
+  return j;
+}
+
+PaintResult PaintFrames(const PaintRun& run, const GamutMap& gamut,
+                        const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                        const PaintSettings& settings_in, const PaintProgressFn& progress) {
   const auto started = Clock::now();
   auto report = [&](const std::string& stage, double f) {
     if (progress) progress(stage, f);
   };
+  const Toolpath& path = run.path;
   PaintSettings settings = settings_in;
   const KubelkaMunk& km = gamut.km();
   if (static_cast<int>(material_names.size()) != km.materials())
@@ -161,8 +229,9 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   const double area =
       0.25 * std::numbers::pi * settings.filament_diameter * settings.filament_diameter;
   report("resample", 0);
-  PaintSteps steps = Resample(path, area, settings.step_volume, settings.visibility, source,
-                              [&](double f) { report("resample", f); });
+  PaintSteps steps =
+      Resample(path, area, settings.step_volume, settings.visibility,
+               MoveColors{&run.frames, run.sources}, [&](double f) { report("resample", f); });
   report("gamut", 0);
   GamutMapped mapped = MapTargets(steps, gamut, settings.threads);
   std::vector<float> target_srgb = mapped.srgb;
@@ -191,41 +260,57 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   wo.merge_tolerance = settings.merge_tolerance;
   wo.material_names = material_names;
   wo.header = Header(material_names, nozzle, step_nozzle, settings, steps.count);
+  wo.one_extruder = UsesSeveralTools(path);
   PaintWriteStats stats;
   r.gcode = WritePaintedGcode(path, steps.cumulative, settings.step_volume, scores[0].commands, wo,
                               &stats, [&](double f) { report("write", f); });
   report("preview", 0);
-  const auto view = source.View();
-  r.preview = RenderPreview(path, steps, {view, {-0.6, -0.8, 0.55}},
-                            {&target_srgb, &scores[0].deposit_srgb}, settings.preview_px);
+  const auto view = run.sources.front()->View();
+  r.preview =
+      RenderPreview(path, steps, {view, {-0.6, -0.8, 0.55}},
+                    {&target_srgb, &scores[0].deposit_srgb}, settings.preview_px, &run.frames);
   r.plot_svg = LayerPlotSvg(scores);
-
-  nlohmann::json& j = r.metrics;
-  j = ScoreJson(scores[0]);
-  j["visible_steps"] =
-      std::count_if(steps.weight.begin(), steps.weight.end(), [](float w) { return w > 0; });
-  j["steps"] = steps.count;
-  j["step_volume_mm3"] = settings.step_volume;
-  j["nozzle"] = {{"name", nozzle.name},
-                 {"mixing_volume_mm3", nozzle.mixing_volume},
-                 {"dead_volume_mm3", nozzle.dead_volume},
-                 {"xi", step_nozzle.xi},
-                 {"delay_steps", step_nozzle.delay}};
-  j["moves"] = path.moves.size();
-  j["moves_split"] = stats.moves_split;
-  j["moves_added"] = stats.moves_added;
-  j["mix_changes"] = stats.mix_changes;
-  nlohmann::json filament = nlohmann::json::object();
-  for (std::size_t i = 0; i < material_names.size(); ++i)
-    filament[material_names[i]] = stats.filament_mm[i];
-  j["filament_mm"] = filament;
-  j["print_seconds"] = PrintSeconds(path);
-  j["layers"] = layers;
-  nlohmann::json base = nlohmann::json::array();
-  for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
-  j["baselines"] = base;
-  j["seconds"] = SecondsSince(started);
+  r.metrics =
+      Metrics(run, scores, steps, settings, nozzle, step_nozzle, stats, material_names, layers);
+  r.warnings = run.frames.warnings;
+  r.metrics["seconds"] = SecondsSince(started);
   return r;
+}
+
+}  // namespace
+
+bool UsesSeveralTools(const Toolpath& path) {
+  const std::uint32_t used = path.ToolsUsed();
+  return (used & (used - 1)) != 0;
+}
+
+PaintColors MakePaintColors(const Toolpath& path, const std::vector<std::string>& color_entries) {
+  PaintColors c;
+  c.frames = FindObjectFrames(path);
+  c.specs = FrameColorSpecs(c.frames, color_entries);
+  ToolContext tools{ToolColorsOf(path.text), path.ToolsUsed()};
+  for (std::size_t f = 0; f < c.frames.frames.size(); ++f)
+    c.sources.push_back(MakeColorSource(c.specs[f], c.frames.frames[f].box, tools));
+  return c;
+}
+
+PaintResult Paint(const Toolpath& path, const PaintColors& colors, const GamutMap& gamut,
+                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                  const PaintSettings& settings, const PaintProgressFn& progress) {
+  std::vector<const ColorSource*> sources;
+  for (const auto& s : colors.sources) sources.push_back(s.get());
+  return PaintFrames({path, colors.frames, sources, colors.specs}, gamut, material_names, nozzle,
+                     settings, progress);
+}
+
+PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
+                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                  const PaintSettings& settings, const PaintProgressFn& progress) {
+  const ObjectFrames frames = FindObjectFrames(path);
+  const std::vector<const ColorSource*> sources(frames.frames.size(), &source);
+  const std::vector<std::string> specs;
+  return PaintFrames({path, frames, sources, specs}, gamut, material_names, nozzle, settings,
+                     progress);
 }
 
 std::string LayerPlotSvg(const std::vector<PaintScore>& scores) {

@@ -3,6 +3,7 @@
 // preview, plot -> the painted G-code. The command line only loads inputs and writes outputs.
 #pragma once
 #include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -11,6 +12,7 @@
 #include "control/controller.h"
 #include "image/image.h"
 #include "paint/color_source.h"
+#include "paint/frames.h"
 #include "paint/nozzle_units.h"
 #include "paint/paint_writer.h"
 #include "paint/resample.h"
@@ -55,11 +57,30 @@ struct PaintResult {
   Image preview;
   nlohmann::json metrics;
   std::string plot_svg;
+  std::vector<std::string> warnings;  // one line each (the frames' fallbacks)
 };
+
+// The colour of each object of a plate: its frame (frames.h) and the source placed on it.
+struct PaintColors {
+  ObjectFrames frames;
+  std::vector<std::unique_ptr<ColorSource>> sources;  // per frame
+  std::vector<std::string> specs;                     // per frame, as given
+};
+// The frames of `path` and a source for each from --color entries ("SOURCE" and "NAME=SOURCE":
+// FrameColorSpecs), colour by tool reading the slicer's tool colours. Throws Error for a bad
+// entry or source.
+PaintColors MakePaintColors(const Toolpath& path, const std::vector<std::string>& color_entries);
+
+// Whether a painted file must drive one extruder for several tools: more than one tool deposits.
+bool UsesSeveralTools(const Toolpath& path);
 
 using PaintProgressFn = std::function<void(const std::string& stage, double fraction)>;
 
 // The whole pipeline. Throws Error for bad settings or input.
+PaintResult Paint(const Toolpath& path, const PaintColors& colors, const GamutMap& gamut,
+                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                  const PaintSettings& settings, const PaintProgressFn& progress = {});
+// The same with one source for every object.
 PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
                   const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
                   const PaintSettings& settings, const PaintProgressFn& progress = {});

@@ -243,6 +243,46 @@ class MoveSplitter {
   bool have_mix_ = false;
 };
 
+// E with the fewest decimals (at most kMaxEDecimals) that give `e` to 1e-9 mm.
+std::string ExactE(double e) {
+  for (int d = kMinEDecimals; d < kMaxEDecimals; ++d) {
+    const double scaled = e * std::pow(10.0, d);
+    if (std::abs(scaled - std::round(scaled)) < 1e-9 * std::pow(10.0, d)) {
+      std::string s;
+      AppendUnits(s, std::llround(scaled), d);
+      return s;
+    }
+  }
+  std::string s;
+  AppendUnits(s, std::llround(e * std::pow(10.0, kMaxEDecimals)), kMaxEDecimals);
+  return s;
+}
+
+// The text of a tool line when one extruder prints every tool (paint_writer.h).
+void WriteToolLine(const ToolLine& t, std::string_view line, std::string& out,
+                   PaintWriteStats& stats) {
+  if (t.kind == ToolLine::kTemperature && t.tool == t.active) {
+    std::size_t begin = t.word_begin;
+    if (begin > 0 && (line[begin - 1] == ' ' || line[begin - 1] == '\t')) --begin;
+    out += line.substr(0, begin);
+    out += line.substr(t.word_end);
+    out += '\n';
+    ++stats.tool_lines;
+    return;
+  }
+  out += kRemovedPrefix;
+  out += line;
+  out += '\n';
+  ++(t.kind == ToolLine::kChange ? stats.tool_changes : stats.tool_lines);
+  if (t.kind != ToolLine::kChange || std::abs(t.balance) < 1e-9) return;
+  if (t.relative_e) {
+    out += "G1 E" + ExactE(t.balance) + kBalanceComment + "\n";
+  } else {
+    out += "G92 E" + ExactE(t.e_position - t.balance) + kBalanceComment + "\n";
+    out += "G1 E" + ExactE(t.e_position) + kBalanceComment + "\n";
+  }
+}
+
 bool HoldsCommand(std::string_view line) {
   for (char c : line) {
     if (c == ';') return false;
@@ -268,7 +308,7 @@ std::string WritePaintedGcode(const Toolpath& path, const std::vector<double>& c
   std::string out;
   out.reserve(path.text.size() + path.text.size() / 4 + options.header.size());
   MoveSplitter splitter(runs, step_volume, options, out, stats);
-  std::size_t k = 0;
+  std::size_t k = 0, tl = 0;
   bool header_done = false;
   for (std::int64_t i = 0; i < path.lines(); ++i) {
     const std::string_view line = path.Line(i);
@@ -277,7 +317,11 @@ std::string WritePaintedGcode(const Toolpath& path, const std::vector<double>& c
       header_done = true;
     }
     while (k < path.moves.size() && path.moves[k].line < i) ++k;
-    if (k < path.moves.size() && path.moves[k].line == i && cumulative[k + 1] > cumulative[k]) {
+    while (tl < path.tool_lines.size() && path.tool_lines[tl].line < i) ++tl;
+    if (options.one_extruder && tl < path.tool_lines.size() && path.tool_lines[tl].line == i) {
+      WriteToolLine(path.tool_lines[tl], line, out, stats);
+    } else if (k < path.moves.size() && path.moves[k].line == i &&
+               cumulative[k + 1] > cumulative[k]) {
       splitter.Write(path.moves[k], line, cumulative[k], cumulative[k + 1]);
     } else {
       out += line;

@@ -21,6 +21,15 @@
 //   intermediate E and the last keeps the original's word, so the total is the original's.
 //   Either way no rounding is carried from one move to the next: no drift over a file.
 // - The header lines are inserted before the first line that holds a command.
+// - One extruder for several tools (`one_extruder`, a multi-material slice painted by colour):
+//   every tool change T<n> becomes the comment "; fusedep paint, one extruder: removed T<n>", and
+//   where the outgoing tool's pending retraction differs from the incoming one's, an E move of
+//   the difference follows it (relative E: "G1 E<d>"; absolute E: "G92 E<e - d>" then "G1 E<e>",
+//   so the slicer's E coordinate is unchanged), each ending in kBalanceComment: the one extruder
+//   is then retracted as the incoming tool expects (its own unretraction follows). A
+//   temperature command naming the tool in use by a T word (M104 S215 T1 after T1) loses the T
+//   word (the one heater); one naming another tool is removed the same way as a tool change
+//   (a standby temperature of an idle tool would cool the one hotend).
 #pragma once
 #include <cstdint>
 #include <string>
@@ -36,14 +45,22 @@ struct PaintWriterOptions {
   MixDialect dialect;
   double merge_tolerance = 0.01;
   std::vector<std::string> material_names;
-  std::string header;  // comment lines, each ending in '\n'
+  std::string header;         // comment lines, each ending in '\n'
+  bool one_extruder = false;  // rewrite the tool lines (above)
 };
+
+// What marks the lines `one_extruder` writes: the prefix of a removed line, and the comment that
+// ends an inserted balancing move.
+inline constexpr const char* kRemovedPrefix = "; fusedep paint, one extruder: removed ";
+inline constexpr const char* kBalanceComment = " ; fusedep paint: tool change balance";
 
 struct PaintWriteStats {
   std::int64_t moves_split = 0;     // original moves cut into pieces
   std::int64_t moves_added = 0;     // pieces written beyond the original moves
   std::int64_t mix_changes = 0;     // mix commands written
   std::vector<double> filament_mm;  // per material, mm of filament deposited
+  std::int64_t tool_changes = 0;    // T<n> lines removed (one_extruder)
+  std::int64_t tool_lines = 0;      // temperature lines removed or rewritten (one_extruder)
 };
 
 // Writes the painted G-code. `cumulative` and `step_volume` are those of the resampled steps and

@@ -48,11 +48,35 @@ struct Camera {
   }
 };
 
+// The 12 edges of a box, drawn in grey into one panel of the image (at column offset x0, row y0).
+void DrawBox(Image& img, const Camera& cam, const Box& b, int x0, int y0) {
+  auto corner = [&](int c) {
+    return cam.Project(
+        {c & 1 ? b.hi[0] : b.lo[0], c & 2 ? b.hi[1] : b.lo[1], c & 4 ? b.hi[2] : b.floor});
+  };
+  for (int c = 0; c < 8; ++c)
+    for (int bit : {1, 2, 4}) {
+      if (c & bit) continue;
+      const Vec p = corner(c), q = corner(c | bit);
+      const int n = 2 + static_cast<int>(std::hypot(q[0] - p[0], q[1] - p[1]));
+      for (int s = 0; s <= n; ++s) {
+        const double f = double(s) / n;
+        const int x = static_cast<int>(p[0] + f * (q[0] - p[0]));
+        const int y = static_cast<int>(p[1] + f * (q[1] - p[1]));
+        if (x < 0 || y < 0 || x >= cam.size || y >= cam.size) continue;
+        const std::size_t o =
+            (static_cast<std::size_t>(y0 + y) * static_cast<std::size_t>(img.width) + x0 + x) * 3;
+        for (int ch = 0; ch < 3; ++ch) img.rgb[o + ch] = 128;
+      }
+    }
+}
+
 }  // namespace
 
 Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
                     const std::vector<std::array<double, 3>>& views,
-                    const std::vector<const std::vector<float>*>& colors, int panel) {
+                    const std::vector<const std::vector<float>*>& colors, int panel,
+                    const ObjectFrames* frames) {
   Image img;
   img.width = panel * static_cast<int>(colors.size());
   img.height = panel * static_cast<int>(views.size());
@@ -67,9 +91,7 @@ Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
     for (std::size_t k = 0; k < path.moves.size(); ++k) {
       const ToolpathMove& m = path.moves[k];
       const double a = steps.cumulative[k], b = steps.cumulative[k + 1];
-      if (!(b > a) || m.feature == Feature::kSkirt || m.feature == Feature::kWipeTower ||
-          m.feature == Feature::kCustom)
-        continue;
+      if (!(b > a) || (frames && !IsObjectExtrusion(m) && frames->warnings.empty())) continue;
       const double len = std::hypot(m.to[0] - m.from[0], m.to[1] - m.from[1], m.to[2] - m.from[2]);
       const int samples = std::max(1, static_cast<int>(std::ceil(len / step_mm)));
       const double width = m.width > 0 ? m.width : 0.45;
@@ -107,6 +129,10 @@ Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
                 static_cast<std::uint8_t>(std::lround(std::clamp(s, 0.0f, 1.0f) * 255));
           }
         }
+    if (frames)
+      for (std::size_t c = 0; c < colors.size(); ++c)
+        for (const ObjectFrame& f : frames->frames)
+          DrawBox(img, cam, f.box, static_cast<int>(c) * panel, static_cast<int>(v) * panel);
   }
   return img;
 }

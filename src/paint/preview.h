@@ -1,17 +1,20 @@
 // The preview of a painted object: a depth-buffered orthographic render of the toolpath's beads,
 // coloured per step (the target, and the simulated deposit), from two directions.
 //
-// Every depositing move of the object (not skirt, wipe tower or custom code) is sampled every half
-// pixel along its length; each sample takes the colour of the step its volume falls in and is
-// splatted as a square of the bead's width (the ;WIDTH: marker, else 0.45 mm) into a z-buffer,
-// nearest wins. The picture is a grid: one row per view (the colour source's direction, then an
-// oblique view from the front-left and above), one column per colouring (target left, deposit
-// right), each panel `panel` pixels square over a white background.
+// Every move of the objects' own extrusion (frames.h: not start code, primes, skirt, supports or
+// wipe tower) is sampled every half pixel along its length; each sample takes the colour of the
+// step its volume falls in and is splatted as a square of the bead's width (the ;WIDTH: marker,
+// else 0.45 mm) into a z-buffer, nearest wins. The picture is a grid: one row per view (the colour
+// source's direction, then an oblique view from the front-left and above), one column per colouring
+// (target left, deposit right), each panel `panel` pixels square over a white background. With
+// `frames`, each frame's box is drawn over the beads in grey, so that the frame each colour source
+// was placed on shows.
 #pragma once
 #include <array>
 #include <vector>
 
 #include "image/image.h"
+#include "paint/frames.h"
 #include "paint/resample.h"
 #include "paint/toolpath.h"
 
@@ -20,6 +23,7 @@ namespace fusedep {
 // `colors` holds, per colouring, T x 3 sRGB values in [0, 1] (one row per step).
 Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
                     const std::vector<std::array<double, 3>>& views,
-                    const std::vector<const std::vector<float>*>& colors, int panel);
+                    const std::vector<const std::vector<float>*>& colors, int panel,
+                    const ObjectFrames* frames = nullptr);
 
 }  // namespace fusedep

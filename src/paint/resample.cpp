@@ -41,34 +41,25 @@ std::array<double, 3> PointAt(const ToolpathMove& m, double v0, double v1, doubl
           m.from[2] + f * (m.to[2] - m.from[2])};
 }
 
-Box ObjectBox(const Toolpath& path) {
-  for (int pass = 0; pass < 2; ++pass) {
-    Box b;
-    b.lo = {1e300, 1e300, 1e300};
-    b.hi = {-1e300, -1e300, -1e300};
-    bool any = false;
-    for (const ToolpathMove& m : path.moves) {
-      if (!m.Extrudes()) continue;
-      if (pass == 0 && (m.feature == Feature::kSkirt || m.feature == Feature::kWipeTower ||
-                        m.feature == Feature::kCustom))
-        continue;
-      any = true;
-      for (int i = 0; i < 3; ++i) {
-        b.lo[i] = std::min({b.lo[i], m.from[i], m.to[i]});
-        b.hi[i] = std::max({b.hi[i], m.from[i], m.to[i]});
-      }
-    }
-    if (any) return b;
-  }
-  throw Error("G-code: no move deposits material (nothing to paint)");
-}
+Box ObjectBox(const Toolpath& path) { return FindObjectFrames(path).Plate(); }
 
 PaintSteps Resample(const Toolpath& path, double filament_area, double step_volume,
                     const Visibility& visibility, const ColorSource& source,
                     const FractionFn& progress) {
+  const ObjectFrames frames = FindObjectFrames(path);
+  MoveColors colors{&frames, std::vector<const ColorSource*>(frames.frames.size(), &source)};
+  return Resample(path, filament_area, step_volume, visibility, colors, progress);
+}
+
+PaintSteps Resample(const Toolpath& path, double filament_area, double step_volume,
+                    const Visibility& visibility, const MoveColors& colors,
+                    const FractionFn& progress) {
+  if (!colors.frames || colors.sources.size() != colors.frames->frames.size() ||
+      colors.frames->of_move.size() != path.moves.size())
+    throw Error("paint: the colour sources do not match the object frames");
   PaintSteps s;
   s.step_volume = step_volume;
-  s.box = ObjectBox(path);
+  s.box = colors.frames->Plate();
   s.cumulative = CumulativeVolume(path, filament_area);
   const double total = s.cumulative.back();
   const double count = std::ceil(total / step_volume);
@@ -97,7 +88,8 @@ PaintSteps Resample(const Toolpath& path, double filament_area, double step_volu
                  const double w = visibility[m.feature];
                  const double dv = v1 - v0;
                  const auto mid = PointAt(m, s.cumulative[k], s.cumulative[k + 1], 0.5 * (v0 + v1));
-                 const auto c = source.At(mid);
+                 const auto frame = static_cast<std::size_t>(colors.frames->of_move[k]);
+                 const auto c = colors.sources[frame]->AtTool(mid, m.tool);
                  const double cw = dv * (w + 1e-3);
                  for (int i = 0; i < 3; ++i) rgb[t * 3 + i] += cw * c[i];
                  color_weight[t] += cw;

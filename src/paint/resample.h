@@ -6,8 +6,9 @@
 // piece is the part of one move inside one step. Travel, retractions and unretractions lay no
 // volume and are in no step. Each step gets
 //   weight:  the volume-weighted mean of its pieces' visibility weights (visibility.h);
-//   colour:  the mean of the colour source at its pieces' midpoints, weighted by piece volume
-//            x (weight + 1e-3), so a step that is partly seen takes the colour of its seen part;
+//   colour:  the mean of the colour source at its pieces' midpoints (each piece's: the source of
+//            its move's frame, for its move's tool), weighted by piece volume x (weight + 1e-3),
+//            so a step that is partly seen takes the colour of its seen part;
 //   point:   the midpoint of its largest-weight piece (for previews and per-layer plots);
 //   layer:   that piece's layer.
 // Equal volume is the choice because the chamber mixes by volume: eq. 2 then has one xi and n
@@ -19,6 +20,7 @@
 #include <vector>
 
 #include "paint/color_source.h"
+#include "paint/frames.h"
 #include "paint/toolpath.h"
 #include "paint/visibility.h"
 
@@ -46,15 +48,25 @@ struct PaintSteps {
   std::vector<float> linear_rgb;   // T x 3: the target from the colour source
   std::vector<float> point;        // T x 3, mm
   std::vector<int> layer;          // T
-  Box box;                         // the object's bounding box (ObjectBox)
+  Box box;                         // the plate's box: the union of the frames' (frames.h)
 };
 
-// The bounding box of what the object is made of: deposits of every feature but skirt, wipe
-// tower and custom code (all of them when that leaves nothing). Throws Error for no deposit.
+// The box of what the objects are made of: the union of their frames (frames.h). Throws Error for
+// no deposit.
 Box ObjectBox(const Toolpath& path);
+
+// Where each move's colour comes from: the source of its frame (one per frame of `frames`).
+struct MoveColors {
+  const ObjectFrames* frames = nullptr;
+  std::vector<const ColorSource*> sources;  // per frame
+};
 
 // Resamples. Throws Error when the toolpath deposits nothing or needs more than kMaxPaintSteps.
 // `progress` (may be empty) gets the fraction of the moves done.
+PaintSteps Resample(const Toolpath& path, double filament_area, double step_volume,
+                    const Visibility& visibility, const MoveColors& colors,
+                    const FractionFn& progress = {});
+// The same with one source for every move.
 PaintSteps Resample(const Toolpath& path, double filament_area, double step_volume,
                     const Visibility& visibility, const ColorSource& source,
                     const FractionFn& progress = {});

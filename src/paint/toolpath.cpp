@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "paint/slicer_markers.h"
 #include "print/printer.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -166,6 +167,81 @@ void GcodeInterpreter::Comment(std::string_view c) {
   }
 }
 
+void GcodeInterpreter::Object(std::string_view line) {
+  const ObjectMarker m = ObjectMarkerOf(line);
+  if (m.kind == ObjectMarker::kNone) return;
+  const auto family = static_cast<unsigned char>(m.family);
+  if (family_ != 0 && family_ != family) return;  // a second family labels the same objects
+  if (m.kind == ObjectMarker::kName) {  // M486 A<name>: the name of the object last started
+    if (m486_ >= 0) {
+      if (m486_names_.size() <= static_cast<std::size_t>(m486_)) m486_names_.resize(m486_ + 1);
+      m486_names_[static_cast<std::size_t>(m486_)] = std::string(m.name);
+    }
+    return;
+  }
+  if (m.kind == ObjectMarker::kStop) {
+    object_ = -1;
+    return;
+  }
+  family_ = family;
+  std::string name(m.name);
+  if (m.family == MarkerFamily::kM486) {
+    m486_ = std::stoi(name.substr(0, 6));
+    if (static_cast<std::size_t>(m486_) < m486_names_.size() &&
+        !m486_names_[static_cast<std::size_t>(m486_)].empty())
+      name = m486_names_[static_cast<std::size_t>(m486_)];
+  }
+  const auto it = std::find(objects_.begin(), objects_.end(), name);
+  object_ = static_cast<int>(it - objects_.begin());
+  if (it == objects_.end()) {
+    if (objects_.size() >= 32767)
+      throw Error(fmt::format("G-code line {}: more than 32767 labelled objects", line_));
+    objects_.push_back(std::move(name));
+  }
+}
+
+void GcodeInterpreter::Tool(std::string_view line) {
+  if (const int t = ToolChangeOf(line); t >= 0) {
+    if (t >= kMaxTools) return;  // not a tool of the plate (e.g. a firmware's unload code)
+    ToolLine tl;
+    tl.line = line_ - 1;
+    tl.kind = ToolLine::kChange;
+    tl.tool = t;
+    tl.active = tool_;
+    tl.balance =
+        retracted_[static_cast<std::size_t>(tool_)] - retracted_[static_cast<std::size_t>(t)];
+    tl.e_position = pos_[3];
+    tl.relative_e = relative_e_;
+    tool_lines_.push_back(tl);
+    tool_ = t;
+    return;
+  }
+  const ToolWord w = TemperatureToolWord(line);
+  if (w.tool < 0 || w.tool >= kMaxTools) return;
+  ToolLine tl;
+  tl.line = line_ - 1;
+  tl.kind = ToolLine::kTemperature;
+  tl.tool = w.tool;
+  tl.active = tool_;
+  tl.e_position = pos_[3];
+  tl.word_begin =
+      static_cast<std::uint16_t>(w.begin + static_cast<std::size_t>(line.data() - raw_line_));
+  tl.word_end =
+      static_cast<std::uint16_t>(w.end + static_cast<std::size_t>(line.data() - raw_line_));
+  tool_lines_.push_back(tl);
+}
+
+void GcodeInterpreter::Home(std::string_view words) {
+  bool named = false;
+  for (char c : words) {
+    if (c == ';') break;
+    const int axis = AxisIndex(c);
+    if (axis == 0 || axis == 1) xy_known_[static_cast<std::size_t>(axis)] = false;
+    named = named || (axis >= 0 && axis <= 2);
+  }
+  if (!named) xy_known_ = {false, false};
+}
+
 void GcodeInterpreter::CheckRange(char letter, double v, int decimals) const {
   const bool e = letter == 'E' || letter == 'e';
   if (std::abs(v) > (e ? kMaxFilament : kMaxCoordinate))
@@ -182,6 +258,7 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
   m.line = line_ - 1;
   m.from = {pos_[0], pos_[1], pos_[2]};
   std::array<double, 4> next = pos_;
+  const bool known_before = xy_known_[0] && xy_known_[1];
   int seen = 0;  // bits of the X Y Z E F words met
   std::size_t i = 0;
   while (i < words.size()) {
@@ -223,6 +300,7 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
         m.e_end = static_cast<std::uint16_t>(m.e_begin + num.size());
       } else {
         next[axis] = relative_xyz_ ? pos_[axis] + v : v;
+        if (axis < 2 && !relative_xyz_) xy_known_[static_cast<std::size_t>(axis)] = true;
       }
     }
     i = j;
@@ -235,12 +313,16 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
   m.width = width_;
   m.height = height_;
   m.feature = feature_;
+  m.xy_known = known_before && xy_known_[0] && xy_known_[1];
+  m.tool = static_cast<std::int8_t>(tool_);
+  m.object = static_cast<std::int16_t>(object_);
   if (m.feature == Feature::kSolidInfill && layer_ == 0) m.feature = Feature::kBottomSolid;
+  double& retracted = retracted_[static_cast<std::size_t>(tool_)];
   if (m.e < 0) {
-    retracted_ -= m.e;
+    retracted -= m.e;
   } else if (m.e > 0) {
-    const double repaid = std::min(retracted_, m.e);
-    retracted_ -= repaid;
+    const double repaid = std::min(retracted, m.e);
+    retracted -= repaid;
     m.deposit = m.e - repaid;
   }
   if (m.deposit > 0) {
@@ -271,7 +353,13 @@ void GcodeInterpreter::Feed(std::string_view line) {
   if (line.empty()) return;
   if (line.front() == ';') {
     Comment(line);
+    Object(line);
     return;
+  }
+  const char first = static_cast<char>(std::toupper(static_cast<unsigned char>(line.front())));
+  if (first == 'T' || first == 'M' || first == 'E') {
+    Object(line);
+    Tool(line);
   }
   line = Trim(line.substr(0, line.find_first_of(";*")));
   if (line.size() >= 2 && (line[0] == 'N' || line[0] == 'n')) {  // a line number: skip it
@@ -296,6 +384,8 @@ void GcodeInterpreter::Feed(std::string_view line) {
           "the slicer (PrusaSlicer: arc_fitting = disabled; OrcaSlicer: enable_arc_fitting = 0; "
           "Cura: remove the Arc Welder plugin's post-processing) and slice again",
           line_, code));
+    } else if (code == 28) {
+      Home(words);
     } else if (code == 20) {
       throw Error(fmt::format("G-code line {}: G20 (inches); slice in millimetres", line_));
     } else if (code == 90) {
@@ -315,6 +405,7 @@ void GcodeInterpreter::Feed(std::string_view line) {
                                   words.substr(i, j - i)));
         CheckRange(words[i], v, d);
         pos_[static_cast<std::size_t>(axis)] = v;
+        if (axis < 2) xy_known_[static_cast<std::size_t>(axis)] = true;
         i = j;
       }
     }
@@ -352,8 +443,17 @@ Toolpath ReadToolpath(std::string text, const FractionFn& progress) {
   if (progress) progress(1.0);
   tp.line_start.push_back(start);  // where a next line would start
   tp.layer_z = in.layer_z();
+  tp.objects = in.objects();
+  tp.tool_lines = in.tool_lines();
   tp.relative_e = in.relative_e();
   return tp;
+}
+
+std::uint32_t Toolpath::ToolsUsed() const {
+  std::uint32_t used = 0;
+  for (const ToolpathMove& m : moves)
+    if (m.deposit > 0) used |= 1u << static_cast<unsigned>(m.tool);
+  return used;
 }
 
 Toolpath LoadToolpath(const std::string& path, const FractionFn& progress) {

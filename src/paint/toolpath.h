@@ -19,9 +19,19 @@
 // pulls `-E` mm back; the following E > 0 first pays that back (an unretraction), and only what
 // it extrudes beyond it is new material through the chamber (DepositMm). A travel is a move with
 // no deposited material.
+// Retractions are per tool: a multi-material file retracts one tool before a tool change and
+// unretracts it when it comes back, and that tool's unretraction pays back only its own.
 // Bad input (non-finite, unparsable or out-of-range numbers, a word twice in one move, a line
 // longer than kMaxGcodeLine bytes, more than kMaxGcodeLines lines) is an Error naming the line
 // number.
+//
+// The plate (slicer_markers.h). Object labels give each move its object (Toolpath::objects);
+// the first label family a file uses is the one read, so a file that labels objects twice
+// (comments and M486) is read once. T<n> (n < kMaxTools) selects tool n (tool 0 before any);
+// each is recorded with the E axis and retractions at that point (ToolLine), as is every M104 or
+// M109 that names a tool by a T word, so that a painted file can drive one extruder. The XY
+// position is unknown until a move or G92 sets X and Y, and again after a G28 that homes them
+// (a move that starts or ends there is not xy_known: a prime at the home position).
 #pragma once
 #include <array>
 #include <cstdint>
@@ -36,6 +46,7 @@ inline constexpr std::size_t kMaxGcodeLine = 4096;           // bytes
 inline constexpr std::int64_t kMaxGcodeLines = 200'000'000;  // lines
 inline constexpr std::uint64_t kMaxGcodeBytes = 4ull << 30;  // a file, bytes
 inline constexpr int kMaxEDecimals = 8;                      // decimals of an E word
+inline constexpr int kMaxTools = 16;  // T0..T15; a higher T number passes through unread
 
 // The feature kinds fusedep distinguishes (each slicer's names map onto these; FeatureOf).
 enum class Feature : std::uint8_t {
@@ -77,8 +88,27 @@ struct ToolpathMove {
   std::int8_t e_decimals = -1;           // decimals of the E word as written (-1: no E word)
   std::uint16_t e_begin = 0, e_end = 0;  // the E word's number: byte offsets in the line
   bool relative_e = false;               // the extrusion mode in force (M83)
+  bool xy_known = false;                 // X and Y known at both ends (see above)
+  std::int8_t tool = 0;                  // the tool selected (T<n>)
+  std::int16_t object = -1;              // index into Toolpath::objects; -1 outside any label
   bool Extrudes() const { return deposit > 0; }
   bool MovesXy() const { return from[0] != to[0] || from[1] != to[1]; }
+};
+
+// A line a painted file rewrites when one extruder prints for several tools (paint_writer.h):
+// a tool change, or a temperature command naming a tool by its T word.
+struct ToolLine {
+  enum Kind : std::uint8_t { kChange, kTemperature };
+  std::int64_t line = 0;  // 0-based
+  Kind kind = kChange;
+  int tool = 0;    // kChange: the tool selected; kTemperature: the tool of the T word
+  int active = 0;  // the tool in use before the line
+  // kChange: E (mm) that gives the incoming tool the retraction it was left with: the outgoing
+  // tool's pending retraction minus the incoming one's (> 0: push filament forward).
+  double balance = 0;
+  double e_position = 0;                       // the E axis at the line
+  bool relative_e = false;                     // the extrusion mode at the line
+  std::uint16_t word_begin = 0, word_end = 0;  // kTemperature: the T word's bytes in the line
 };
 
 // The streaming interpreter: feed it lines in order; it calls `on_move` for every G0/G1 move.
@@ -92,9 +122,14 @@ class GcodeInterpreter {
   bool relative_e() const { return relative_e_; }
   // The layer heights from the markers (or the first extruding Z), per layer index.
   const std::vector<double>& layer_z() const { return layer_z_; }
+  const std::vector<std::string>& objects() const { return objects_; }
+  const std::vector<ToolLine>& tool_lines() const { return tool_lines_; }
 
  private:
   void Comment(std::string_view comment);
+  void Object(std::string_view line);  // object labels (slicer_markers.h)
+  void Tool(std::string_view line);    // T<n>, and tools named by temperature commands
+  void Home(std::string_view words);   // G28: the homed axes' positions become unknown
   void Move(std::string_view words, bool rapid);
   // Throws unless |v| is within print/printer.h's kMaxCoordinate (X Y Z F) or kMaxFilament (E)
   // and an E word has at most kMaxEDecimals decimals.
@@ -105,7 +140,16 @@ class GcodeInterpreter {
   std::array<double, 4> pos_{};  // X Y Z E
   bool relative_xyz_ = false, relative_e_ = false, e_mode_set_ = false;
   bool extruded_absolute_ = false, extruded_relative_ = false;
-  double feed_ = 0, retracted_ = 0;
+  double feed_ = 0;
+  std::array<double, kMaxTools> retracted_{};  // per tool, mm of filament
+  std::array<bool, 2> xy_known_{};
+  int tool_ = 0;
+  int object_ = -1;
+  int m486_ = -1;             // the M486 object last started (names follow it)
+  unsigned char family_ = 0;  // the label family this file uses (MarkerFamily), 0 before one
+  std::vector<std::string> objects_;
+  std::vector<std::string> m486_names_;
+  std::vector<ToolLine> tool_lines_;
   int layer_ = -1;
   float width_ = 0, height_ = 0;
   Feature feature_ = Feature::kUnknown;
@@ -120,7 +164,11 @@ struct Toolpath {
       line_start;  // lines + 1 entries (the last: where a next line would start)
   std::vector<ToolpathMove> moves;
   std::vector<double> layer_z;
+  std::vector<std::string> objects;  // object labels in order of first appearance
+  std::vector<ToolLine> tool_lines;  // in file order
   bool relative_e = false;
+  // The tools whose moves deposit, as a bit set (bit n: tool n).
+  std::uint32_t ToolsUsed() const;
   std::string_view Line(std::int64_t i) const;  // without its line break ("\r\n" or "\n")
   std::int64_t lines() const { return static_cast<std::int64_t>(line_start.size()) - 1; }
 };

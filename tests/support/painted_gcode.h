@@ -1,6 +1,7 @@
 // Reads slicer and painted G-code back the way a mixing printer runs it, independently of
-// src/paint: positions (G90/G91), E (M82/M83, G92), and the mix in force from Marlin's M165,
-// M163/M164 and G1 A..I or RRF's M567; and slices meshes with PrusaSlicer when it is installed.
+// src/paint: positions (G90/G91), E (M82/M83, G92, a retraction per tool T<n>), and the mix in
+// force from Marlin's M165, M163/M164 and G1 A..I or RRF's M567; and slices meshes with
+// PrusaSlicer when it is installed.
 #pragma once
 #include <gtest/gtest.h>
 
@@ -24,6 +25,7 @@ struct RunMove {
   double e = 0;             // E delta, mm
   double deposit = 0;       // what leaves the nozzle beyond a pending retraction
   std::vector<double> mix;  // in force for this move (normalised); empty before the first
+  std::string type;         // the last ";TYPE:" marker's name before it (PrusaSlicer, Cura)
 };
 
 struct RunProgram {
@@ -45,7 +47,8 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
   p.lines = SplitLines(text);
   double pos[4] = {0, 0, 0, 0};
   bool rel_xyz = false, rel_e = false;
-  double retracted = 0;
+  std::map<int, double> retracted;  // per tool: each has its own filament (T<n> selects one)
+  int tool = 0;
   std::vector<double> mix, collector(n, 0.0);
   auto normalised = [](std::vector<double> v) {
     double s = 0;
@@ -53,8 +56,13 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
     for (double& x : v) x /= s;
     return v;
   };
+  std::string type;
   for (std::size_t i = 0; i < p.lines.size(); ++i) {
+    if (p.lines[i].rfind(";TYPE:", 0) == 0) type = p.lines[i].substr(6);
     const GcodeCommand c = ParseGcodeLine(p.lines[i]);
+    if (c.code.size() > 1 && c.code[0] == 'T' &&
+        c.code.find_first_not_of("0123456789", 1) == std::string::npos)
+      tool = std::stoi(c.code.substr(1));
     if (c.code == "G90") rel_xyz = false;
     if (c.code == "G91") rel_xyz = true;
     if (c.code == "M82") rel_e = false;
@@ -98,14 +106,15 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
       m.e = rel_e ? c.Num('E') : c.Num('E') - pos[3];
       pos[3] = rel_e ? pos[3] + m.e : c.Num('E');
     }
-    if (m.e < 0) retracted -= m.e;
+    if (m.e < 0) retracted[tool] -= m.e;
     if (m.e > 0) {
-      const double repaid = std::min(retracted, m.e);
-      retracted -= repaid;
+      const double repaid = std::min(retracted[tool], m.e);
+      retracted[tool] -= repaid;
       m.deposit = m.e - repaid;
     }
     m.x1 = pos[0], m.y1 = pos[1], m.z1 = pos[2];
     m.mix = mix;
+    m.type = type;
     p.moves.push_back(m);
   }
   return p;
