@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "image/image.h"
+#include "support/paint_runs.h"
 #include "support/painted_gcode.h"
 #include "support/run_cli.h"
 #include "support/slices.h"
@@ -18,60 +19,13 @@ namespace fusedep {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Bands;
+using testing::kBlue;
+using testing::kRed;
 using testing::PaintData;
+using testing::Painted;
+using testing::PaintNaive;
 using testing::Quote;
-
-// Two vertical bands, `left` then `right` (64 x 2 px: bilinear sampling blends them over 1/64 of
-// the width).
-fs::path Bands(const fs::path& file, std::array<std::uint8_t, 3> left,
-               std::array<std::uint8_t, 3> right) {
-  Image img;
-  img.width = 64;
-  img.height = 2;
-  img.rgb.resize(img.Pixels() * 3);
-  for (int y = 0; y < img.height; ++y)
-    for (int x = 0; x < img.width; ++x)
-      for (int i = 0; i < 3; ++i)
-        img.rgb[(static_cast<std::size_t>(y) * img.width + x) * 3 + i] = (x < 32 ? left : right)[i];
-  SavePng(file, img);
-  return file;
-}
-
-constexpr std::array<std::uint8_t, 3> kRed{230, 40, 40}, kBlue{40, 70, 230};
-
-// Where the gamut table is cached for every paint test.
-std::string Env() {
-  return "FUSEDEP_CACHE_DIR=" +
-         Quote((fs::temp_directory_path() / "fusedep-paint-test-cache").string());
-}
-
-struct Painted {
-  nlohmann::json metrics;
-  testing::RunProgram program;
-};
-
-// `fusedep paint GCODE --color ... -o OUT --planner naive` with the small test nozzle; checks the
-// exit status and that the painted file corresponds to the original move for move.
-Painted PaintNaive(const fs::path& gcode, const std::string& colors, const fs::path& out) {
-  const auto r = testing::RunFusedep("paint " + Quote(gcode.string()) + " " + colors + " -o " +
-                                         Quote(out.string()) + " --planner naive --nozzle " +
-                                         Quote(PaintData("tests/data/paint/small-nozzle.json")),
-                                     Env());
-  EXPECT_EQ(r.status, 0) << r.output;
-  Painted p;
-  if (r.status != 0) return p;
-  p.metrics = nlohmann::json::parse(ReadFile(out / "metrics.json"));
-  p.program = testing::RunGcode(ReadFile(out / "painted.gcode"), 5);
-  const auto c = testing::CheckCorrespondence(testing::RunGcode(ReadFile(gcode), 5), p.program);
-  EXPECT_EQ(c.pieces, p.metrics["moves_added"].get<int>());
-  return p;
-}
-
-// A frame's x and y extent and its height above its floor, from metrics.json.
-std::array<double, 5> FrameShape(const nlohmann::json& frame) {
-  return {frame["lo"][0], frame["lo"][1], frame["hi"][0], frame["hi"][1],
-          frame["hi"][2].get<double>() - frame["floor"].get<double>()};
-}
 
 // The mushroom (a wide cap over a thin stem: PrusaSlicer supports the cap) sliced plainly and
 // painted once for every test of the suite: red and blue bands projected from the front.
@@ -101,19 +55,7 @@ class CliPaintFrames : public ::testing::Test {
   void ExpectSameAsPlain(const std::string& name, const std::string& extra) {
     const fs::path gcode = *dir_ / (name + ".gcode");
     testing::SliceWith(PaintData("data/models/mushroom.stl"), extra, gcode);
-    const Painted p = PaintNaive(gcode, Source(), *dir_ / name);
-    ASSERT_TRUE(p.metrics.is_object());
-    ASSERT_EQ(p.metrics["frames"].size(), 1u);
-    const auto shape = FrameShape(p.metrics["frames"][0]),
-               plain = FrameShape(plain_->metrics["frames"][0]);
-    for (int i = 0; i < 5; ++i) EXPECT_NEAR(shape[i], plain[i], 1e-6) << i;
-    // The walls match move for move, but near the colour edge (the frame's middle in x).
-    const auto& frame = plain_->metrics["frames"][0];
-    const double edge = 0.5 * (frame["lo"][0].get<double>() + frame["hi"][0].get<double>());
-    const auto c = testing::CompareWallMixes(testing::WallMixes(p.program),
-                                             testing::WallMixes(plain_->program), 0.02, edge, 1.0);
-    EXPECT_GT(c.matched, 300);
-    EXPECT_LT(c.differing, c.matched / 50) << c.differing << " of " << c.matched;
+    testing::ExpectSameWallMixes(PaintNaive(gcode, Source(), *dir_ / name), *plain_);
   }
   static testing::TempDir* dir_;
   static Painted* plain_;

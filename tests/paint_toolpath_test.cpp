@@ -181,6 +181,22 @@ TEST(PaintToolpath, HomingForgetsThePositionUntilAMoveSetsIt) {
   EXPECT_TRUE(tp.moves[6].xy_known);  // G28 Z keeps X and Y
 }
 
+// Cura's stock start code primes under M82 and its relative-E files switch to M83 after it: the
+// start code's extrusion (before the first layer marker) may use the other mode.
+TEST(PaintToolpath, TheStartCodeMayExtrudeInTheOtherMode) {
+  const Toolpath tp = ReadToolpath(
+      "M82 ;absolute extrusion mode\nG92 E0\nG1 F200 E3\nG92 E0\nM83 ;relative extrusion mode\n"
+      "G1 F1500 E-6.5\n;LAYER:0\n;TYPE:WALL-OUTER\nG1 F1500 E6.5\nG1 X1 Y1 E0.5\n");
+  ASSERT_EQ(tp.moves.size(), 4u);
+  EXPECT_DOUBLE_EQ(tp.moves[0].deposit, 3);
+  EXPECT_FALSE(tp.moves[0].relative_e);
+  EXPECT_DOUBLE_EQ(tp.moves[3].deposit, 0.5);
+  // Without any layer marker the whole file is one part: both modes are refused, at the line
+  // where the second one extruded.
+  const std::string e = ErrorOf("M82\nG1 X1 E1\nM83\nG1 X2 E1\n");
+  EXPECT_NE(e.find("line 4: mixed extrusion mode"), std::string::npos) << e;
+}
+
 TEST(PaintToolpath, FeatureNamesRoundTrip) {
   for (int k = 0; k < static_cast<int>(Feature::kCount); ++k)
     EXPECT_STRNE(FeatureName(static_cast<Feature>(k)), "");

@@ -21,12 +21,13 @@ void Grow(Box& b, const ToolpathMove& m) {
   }
 }
 
-// The height of the layer a move is in: its ;HEIGHT: marker, else the step from the layer below.
+// The height of the layer a move is in: its ;HEIGHT: marker, else the step from the last layer
+// below it with extrusion, else its Z (the first layer on the bed).
 double LayerHeight(const Toolpath& path, const ToolpathMove& m) {
   if (m.height > 0) return m.height;
-  const auto layer = static_cast<std::size_t>(std::max(m.layer, 0));
-  if (layer >= 1 && layer < path.layer_z.size() && std::isfinite(path.layer_z[layer - 1]))
-    return std::max(0.0, m.to[2] - path.layer_z[layer - 1]);
+  for (auto layer = static_cast<std::size_t>(std::max(m.layer, 0)); layer-- > 0;)
+    if (layer < path.layer_z.size() && path.layer_z[layer] < m.to[2])
+      return m.to[2] - path.layer_z[layer];
   return std::max(0.0, m.to[2]);
 }
 
@@ -100,7 +101,9 @@ ObjectFrames FindObjectFrames(const Toolpath& path) {
   const int level = Fallback(path, out.warnings);
   // The object each move is attributed to: its label, else the one printed last before it.
   std::vector<int> frame_of_object(std::max<std::size_t>(path.objects.size(), 1), -1);
-  std::vector<std::pair<double, double>> first_layer;  // per frame: lowest z and its layer height
+  // Per frame: the Z of its first layer (in file order: Cura prints the layer over a raft higher
+  // than the next) and that layer's height.
+  std::vector<std::pair<double, double>> first_layer;
   std::vector<int> object_of(path.moves.size(), -1);
   int last = -1;
   for (std::size_t k = 0; k < path.moves.size(); ++k) {
@@ -114,14 +117,12 @@ ObjectFrames FindObjectFrames(const Toolpath& path) {
       out.frames.push_back(
           {path.objects.empty() ? "" : path.objects[static_cast<std::size_t>(object_of[k])],
            Empty(), 0});
-      first_layer.push_back({1e300, 0.0});
+      first_layer.push_back({0.0, 0.0});
     }
     ObjectFrame& frame = out.frames[static_cast<std::size_t>(f)];
     Grow(frame.box, m);
-    ++frame.moves;
-    const double z = std::min(m.from[2], m.to[2]);
-    if (z < first_layer[static_cast<std::size_t>(f)].first)
-      first_layer[static_cast<std::size_t>(f)] = {z, LayerHeight(path, m)};
+    if (frame.moves++ == 0)
+      first_layer[static_cast<std::size_t>(f)] = {m.to[2], LayerHeight(path, m)};
   }
   out.of_move.assign(path.moves.size(), -1);
   for (std::size_t k = 0; k < path.moves.size(); ++k)

@@ -242,6 +242,17 @@ void GcodeInterpreter::Home(std::string_view words) {
   if (!named) xy_known_ = {false, false};
 }
 
+void GcodeInterpreter::MixedMode(std::int64_t line) const {
+  throw Error(fmt::format(
+      "G-code line {}: mixed extrusion mode (extruding moves under both M82 and M83); slice "
+      "with one mode throughout",
+      line));
+}
+
+void GcodeInterpreter::Finish() const {
+  if (layer_ < 0 && mixed_line_ > 0) MixedMode(mixed_line_);
+}
+
 void GcodeInterpreter::CheckRange(char letter, double v, int decimals) const {
   const bool e = letter == 'E' || letter == 'e';
   if (std::abs(v) > (e ? kMaxFilament : kMaxCoordinate))
@@ -331,12 +342,13 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
           "G-code line {}: an extruding move in relative positioning (G91); fusedep paint needs "
           "absolute X Y Z (G90) while extruding",
           line_));
-    (relative_e_ ? extruded_relative_ : extruded_absolute_) = true;
-    if (extruded_relative_ && extruded_absolute_)
-      throw Error(fmt::format(
-          "G-code line {}: mixed extrusion mode (extruding moves under both M82 and M83); "
-          "slice with one mode throughout",
-          line_));
+    if (layer_ < 0) {  // start code: Cura primes under M82 before its M83 (see Finish)
+      (relative_e_ ? start_relative_ : start_absolute_) = true;
+      if (start_relative_ && start_absolute_ && mixed_line_ == 0) mixed_line_ = line_;
+    } else {
+      (relative_e_ ? extruded_relative_ : extruded_absolute_) = true;
+      if (extruded_relative_ && extruded_absolute_) MixedMode(line_);
+    }
     if (layer_ >= 0 && std::isnan(layer_z_.back())) layer_z_.back() = m.to[2];
   }
   on_move_(m);
@@ -440,6 +452,7 @@ Toolpath ReadToolpath(std::string text, const FractionFn& progress) {
     if (progress && (tp.line_start.size() & 0xffff) == 0)
       progress(static_cast<double>(start) / static_cast<double>(all.size()));
   }
+  in.Finish();
   if (progress) progress(1.0);
   tp.line_start.push_back(start);  // where a next line would start
   tp.layer_z = in.layer_z();

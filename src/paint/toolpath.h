@@ -15,7 +15,9 @@
 //   ";Z:<z>" (PrusaSlicer) is read as the layer's height.
 // Extrusion. E is mm of filament. Every move gets its E delta (the change of the E axis). The
 // extrusion mode must be set (M82 or M83) before the first move with E, and extruding moves under
-// both modes in one file are refused ("mixed extrusion mode"). Retractions: a move with E < 0
+// both modes in one file are refused ("mixed extrusion mode"), but for the start code: extrusion
+// before the first layer marker may use the other mode (Cura's stock prime runs under M82 before
+// its M83), unless the file has no layer marker at all. Retractions: a move with E < 0
 // pulls `-E` mm back; the following E > 0 first pays that back (an unretraction), and only what
 // it extrudes beyond it is new material through the chamber (DepositMm). A travel is a move with
 // no deposited material.
@@ -118,6 +120,9 @@ class GcodeInterpreter {
   explicit GcodeInterpreter(MoveFn on_move);
   // One line without its line break. Throws Error naming the line number for bad input.
   void Feed(std::string_view line);
+  // After the last line: throws the errors only the whole file shows (mixed extrusion modes in a
+  // file without layer markers).
+  void Finish() const;
   std::int64_t lines() const { return line_; }
   bool relative_e() const { return relative_e_; }
   // The layer heights from the markers (or the first extruding Z), per layer index.
@@ -134,12 +139,15 @@ class GcodeInterpreter {
   // Throws unless |v| is within print/printer.h's kMaxCoordinate (X Y Z F) or kMaxFilament (E)
   // and an E word has at most kMaxEDecimals decimals.
   void CheckRange(char letter, double v, int decimals) const;
+  [[noreturn]] void MixedMode(std::int64_t line) const;
   MoveFn on_move_;
   const char* raw_line_ = nullptr;  // the line being read, as fed
   std::int64_t line_ = 0;
   std::array<double, 4> pos_{};  // X Y Z E
   bool relative_xyz_ = false, relative_e_ = false, e_mode_set_ = false;
   bool extruded_absolute_ = false, extruded_relative_ = false;
+  bool start_absolute_ = false, start_relative_ = false;  // extrusion before the first layer
+  std::int64_t mixed_line_ = 0;  // where the start code's extrusion first mixed the modes
   double feed_ = 0;
   std::array<double, kMaxTools> retracted_{};  // per tool, mm of filament
   std::array<bool, 2> xy_known_{};
