@@ -1,5 +1,5 @@
 // Colour sources: gradients along Z and a direction, images projected from the six axis
-// directions and around a cylinder, and their errors.
+// directions and around a cylinder, colour by tool, and their errors.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -83,6 +83,35 @@ TEST(PaintColorSource, CylinderWrapsAroundTheVerticalAxis) {
   EXPECT_EQ(Kind(s->At({5 + q, 10 - q, 29})), 2);  // column 2, blue: front right
   EXPECT_EQ(Kind(s->At({5 + q, 10 + q, 29})), 3);  // column 3, white: back right
   EXPECT_EQ(Kind(s->At({5 + q, 10 - q, 1})), 4);   // the bottom row
+}
+
+TEST(PaintColorSource, ColourByToolTakesEachToolsColour) {
+  // Colours given, for tools 0 and 2 of a file that uses 0 and 2; anywhere on the object.
+  const ToolContext two{{}, 0b101};
+  const auto given = MakeColorSource("tool:#ff0000,,#0000ff", kBox, two);
+  EXPECT_NEAR(given->AtTool({1, 2, 3}, 0)[0], 1.0, 1e-12);
+  EXPECT_NEAR(given->AtTool({9, 9, 9}, 2)[2], 1.0, 1e-12);
+  EXPECT_NEAR(given->AtTool({9, 9, 9}, 2)[0], 0.0, 1e-12);
+  // The slicer's colours: #808080 is sRGB 128/255, linear 0.2158605 (IEC 61966-2-1).
+  const auto slicer = MakeColorSource("tool", kBox, {{"#808080", "#00ff00"}, 0b11});
+  EXPECT_NEAR(slicer->AtTool({0, 0, 0}, 0)[1], 0.2158605, 1e-6);
+  EXPECT_NEAR(slicer->AtTool({0, 0, 0}, 1)[1], 1.0, 1e-12);
+  // A tool the file uses without a colour is an error naming the tool.
+  auto error = [](const std::string& spec, const ToolContext& tools) {
+    try {
+      MakeColorSource(spec, kBox, tools);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error("tool:#ff0000", {{}, 0b11}).find("no colour for tool T1 (1 given)"),
+            std::string::npos);
+  EXPECT_NE(error("tool", {{"#ff0000", ""}, 0b11}).find("no colour for tool T1"),
+            std::string::npos);
+  EXPECT_NE(error("tool", {{}, 0b11}).find("names no tool colours"), std::string::npos);
+  EXPECT_NE(error("tool:#ff0000,#12", {{}, 0b11}).find("not a colour"), std::string::npos);
+  EXPECT_EQ(error("tool:#ff0000", {{}, 0b01}), "");  // an unused colour may be missing
 }
 
 TEST(PaintColorSource, BadSpecsNameTheProblem) {

@@ -127,6 +127,92 @@ TEST(PaintWriter, AbsoluteExtrusionWithRetractionsAndG92) {
   for (const MixDialect& d : Dialects()) PaintAndCheck(text, 0.01, d, 0.01);
 }
 
+// One extruder prints a two-tool file: the tool changes and the temperatures of the idle tool are
+// removed, the tool in use keeps its temperatures without the T word, and each change balances
+// the retraction the incoming tool was left with, so the one extruder lays exactly the material
+// of the moves: the planned mix is in force at every step's volume, counted on one E axis.
+TEST(PaintWriter, OneExtruderForSeveralTools) {
+  // A 10 mm square wall from (0, 0) at height z, 1 mm of filament a side.
+  auto square = [](double z, bool relative, double& e) {
+    std::string s = "G1 X0 Y0 Z" + std::to_string(z) + "\n";
+    const char* corners[] = {"X10 Y0", "X10 Y10", "X0 Y10", "X0 Y0"};
+    for (const char* c : corners) {
+      e += 1;
+      s += std::string("G1 ") + c + " E" + (relative ? "1" : std::to_string(e)) + "\n";
+    }
+    return s;
+  };
+  double e = 0;
+  // PrusaSlicer-like, relative E: T0 retracts 10 mm before T1, T1 10 mm before T0.
+  std::string relative =
+      "M83\nM104 S200 T0 ; set temperature\nM104 S200 T1\n;LAYER_CHANGE\n;Z:0.2\n"
+      ";TYPE:External perimeter\nT0\n";
+  relative += square(0.2, true, e) + "G1 E-10 F2400\nT1\nM109 S210 T1\nM104 S150 T0\n";
+  relative += "G1 E-.8\nG1 X1 Y1\nG1 E.8\n" + square(0.2, true, e) + "G1 E-10\nT0\nG1 E10\n";
+  relative += square(0.4, true, e);
+  // Cura-like, absolute E: T0 retracts 20 mm, T1 16 mm (each then G92 E0).
+  e = 0;
+  std::string absolute = "M82\nG92 E0\n;LAYER:0\n;TYPE:WALL-OUTER\nT0\n";
+  absolute += square(0.2, false, e);
+  absolute += "G1 E" + std::to_string(e - 20) + "\nG92 E0\nT1\nG92 E0\nG1 F1500 E-6.5\n";
+  e = -6.5;
+  absolute += "G1 X1 Y1\nG1 E0\n";
+  e = 0;
+  absolute += square(0.2, false, e);
+  absolute += "G1 E" + std::to_string(e - 16) + "\nG92 E0\nT0\nG92 E0\n";
+  absolute += "G1 E20\n";
+  e = 20;
+  absolute += square(0.4, false, e);
+  for (const std::string* text : {&relative, &absolute}) {
+    const bool rel = text == &relative;
+    SCOPED_TRACE(rel ? "relative E" : "absolute E");
+    const Toolpath tp = ReadToolpath(*text);
+    const std::vector<double> cumulative = CumulativeVolume(tp, kArea);
+    const double dv = 0.05;
+    const Mixtures u = Commands(static_cast<std::size_t>(std::ceil(cumulative.back() / dv)));
+    PaintWriterOptions o;
+    o.material_names = kNames;
+    o.merge_tolerance = 0.01;
+    o.one_extruder = true;
+    PaintWriteStats stats;
+    const std::string out = WritePaintedGcode(tp, cumulative, dv, u, o, &stats);
+    EXPECT_EQ(stats.tool_changes, 3);
+    EXPECT_EQ(out.find("\nT0\n"), std::string::npos) << out;
+    EXPECT_EQ(out.find("\nT1\n"), std::string::npos);
+    EXPECT_NE(out.find("\n; fusedep paint, one extruder: removed T1\n"), std::string::npos);
+    if (rel) {
+      EXPECT_EQ(stats.tool_lines, 4);
+      EXPECT_NE(out.find("\nM104 S200 ; set temperature\n"), std::string::npos);  // T0 in use
+      EXPECT_NE(out.find("removed M104 S200 T1\n"), std::string::npos);  // T1 idle, before it
+      EXPECT_NE(out.find("\nM109 S210\n"), std::string::npos);           // T1 in use
+      EXPECT_NE(out.find("removed M104 S150 T0\n"), std::string::npos);  // T0's standby
+      // T1 comes with nothing retracted, T0 left 10 mm: push 10 mm; T0 back: both left 10 mm.
+      EXPECT_NE(out.find("removed T1\nG1 E10 ; fusedep paint: tool change balance\n"),
+                std::string::npos)
+          << out;
+      EXPECT_NE(out.find("removed T0\nG1 E10\n"), std::string::npos);
+    } else {
+      // E was reset to 0 before T1: push the 20 mm, ending at the E the slicer expects.
+      EXPECT_NE(out.find("removed T1\nG92 E-20 ; fusedep paint: tool change balance\n"
+                         "G1 E0 ; fusedep paint: tool change balance\n"),
+                std::string::npos)
+          << out;
+      // T1 left 16 mm, T0 20 mm: pull 4 mm more, which T0's unretraction pays back.
+      EXPECT_NE(out.find("removed T0\nG92 E4 ; fusedep paint: tool change balance\n"
+                         "G1 E0 ; fusedep paint: tool change balance\n"),
+                std::string::npos)
+          << out;
+    }
+    const RunProgram orig = RunGcode(*text, 5), painted = RunGcode(out, 5);
+    const Correspondence c = CheckCorrespondence(orig, painted);
+    EXPECT_EQ(c.pieces, stats.moves_added);
+    CheckMixPerStep(painted, u, dv, 0.01);
+    double laid = 0;
+    for (const RunMove& m : painted.moves) laid += m.deposit;
+    EXPECT_NEAR(laid, 12.0, 1e-9);  // three squares, on one extruder
+  }
+}
+
 TEST(PaintWriter, RefusesBadCommandsBeforeWriting) {
   const Toolpath tp = ReadToolpath("M83\nG1 X10 E1\n");
   const std::vector<double> c = CumulativeVolume(tp, kArea);

@@ -73,7 +73,16 @@ void RunPaint(const PaintArgs& a) {
   PaintBars bars;
   const Toolpath toolpath = LoadToolpath(a.gcode, [&](double f) { bars("read", f); });
   bars.Finish();
-  const PaintColors colors = MakePaintColors(toolpath, a.color);
+  std::vector<std::string> color = a.color;
+  if (color.empty()) {
+    if (!UsesSeveralTools(toolpath))
+      throw Error(fmt::format(
+          "{}: --color is required (the G-code prints with one tool; without --color fusedep "
+          "paints a multi-material slice by tool)",
+          a.gcode));
+    color.push_back("tool");  // a multi-material slice: each tool its slicer colour
+  }
+  const PaintColors colors = MakePaintColors(toolpath, color);
   const Materials materials = LoadMaterialsOption(a.common);
   const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
   const fs::path printer_file = a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer);
@@ -136,8 +145,8 @@ void RegisterPaintCommand(CLI::App& app) {
                   "Colour source: gradient:z:C1,C2[,..], gradient:DX,DY,DZ:C1,C2[,..], "
                   "image:FILE[:-y|+y|-x|+x|+z|-z|cylinder], mesh:FILE.obj[:DX,DY,DZ] or "
                   "tool[:C0,C1,..]; NAME=SOURCE for one object of a plate (repeatable; "
-                  "docs/paint.md)")
-      ->required();
+                  "docs/paint.md). Default for a multi-material slice: tool (the slicer's "
+                  "colours)");
   cmd->add_option("-o,--output", args->output, "Output folder")->required()->check(NonEmptyPath());
   cmd->add_option("--planner", args->planner, "optimal, delay, naive or learned")
       ->capture_default_str();

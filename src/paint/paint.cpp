@@ -72,7 +72,8 @@ nlohmann::json ScoreJson(const PaintScore& s) {
 }
 
 std::string Header(const std::vector<std::string>& names, const VolumeNozzle& nozzle,
-                   const NozzleParams& step, const PaintSettings& s, std::int64_t steps) {
+                   const NozzleParams& step, const PaintSettings& s, std::int64_t steps,
+                   std::uint32_t several_tools) {
   std::string h =
       fmt::format("; painted by fusedep {} (fusedep paint), planner {}\n", kVersion, s.planner);
   for (std::size_t i = 0; i < names.size(); ++i)
@@ -81,6 +82,14 @@ std::string Header(const std::vector<std::string>& names, const VolumeNozzle& no
       "; nozzle: mixing volume {} mm^3, dead volume {} mm^3; {} steps of {:.5g} mm^3 (xi {:.5g}, "
       "delay {} steps)\n",
       nozzle.mixing_volume, nozzle.dead_volume, steps, s.step_volume, step.xi, step.delay);
+  if (several_tools) {
+    std::string tools;
+    for (int t = 0; t < 32; ++t)
+      if (several_tools >> t & 1u) tools += fmt::format("{}T{}", tools.empty() ? "" : " ", t);
+    h += fmt::format(
+        "; one extruder prints the tools {}: tool changes and their temperatures rewritten\n",
+        tools);
+  }
   h += fmt::format("; mixes merged under tolerance {}, {} decimals; mix commands via {}\n",
                    s.merge_tolerance, s.dialect.decimals,
                    s.dialect.flavor == GcodeFlavor::kRrf
@@ -259,8 +268,9 @@ PaintResult PaintFrames(const PaintRun& run, const GamutMap& gamut,
   wo.dialect = settings.dialect;
   wo.merge_tolerance = settings.merge_tolerance;
   wo.material_names = material_names;
-  wo.header = Header(material_names, nozzle, step_nozzle, settings, steps.count);
   wo.one_extruder = UsesSeveralTools(path);
+  wo.header = Header(material_names, nozzle, step_nozzle, settings, steps.count,
+                     wo.one_extruder ? path.ToolsUsed() : 0);
   PaintWriteStats stats;
   r.gcode = WritePaintedGcode(path, steps.cumulative, settings.step_volume, scores[0].commands, wo,
                               &stats, [&](double f) { report("write", f); });

@@ -122,9 +122,23 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
 
 inline bool IsInserted(const std::string& line) {
   for (const char* p : {"M165", "M163", "M164", "M567", "; painted by", "; mix channel",
-                        "; nozzle:", "; mixes merged"})
+                        "; nozzle:", "; mixes merged", "; one extruder prints"})
     if (line.rfind(p, 0) == 0) return true;
-  return false;
+  // A move that gives the one extruder the retraction of the incoming tool (paint_writer.h).
+  const std::string balance = " ; fusedep paint: tool change balance";
+  return line.size() > balance.size() &&
+         line.compare(line.size() - balance.size(), balance.size(), balance) == 0;
+}
+
+// Whether painted line `p` is original line `o` as a painted file for one extruder may rewrite it
+// (paint_writer.h): unchanged, removed (a tool change, or a temperature for another tool: the
+// line commented out), or a temperature for the tool in use without its T word.
+inline bool SameOrToolRewritten(const std::string& p, const std::string& o) {
+  if (p == o || p == "; fusedep paint, one extruder: removed " + o) return true;
+  const GcodeCommand c = ParseGcodeLine(o);
+  if ((c.code != "M104" && c.code != "M109") || !c.Has('T')) return false;
+  const auto t = o.find(" T" + c.Text('T'));
+  return t != std::string::npos && p == o.substr(0, t) + o.substr(t + 2 + c.Text('T').size());
 }
 
 // The line without its E word and mix factors (what a split keeps from the original line).
@@ -159,7 +173,9 @@ inline Correspondence CheckCorrespondence(const RunProgram& orig, const RunProgr
     if (pi >= painted.lines.size()) return c;
     const auto om = orig_move.find(static_cast<int>(li));
     if (om == orig_move.end() || om->second->deposit <= 0) {
-      EXPECT_EQ(painted.lines[pi], orig.lines[li]) << "original line " << li + 1;
+      EXPECT_TRUE(SameOrToolRewritten(painted.lines[pi], orig.lines[li]))
+          << "original line " << li + 1 << ": " << orig.lines[li] << " painted "
+          << painted.lines[pi];
       ++pi;
       continue;
     }
