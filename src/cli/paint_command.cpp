@@ -1,10 +1,12 @@
 // `fusedep paint`: options, loading the inputs, progress and the outputs; the work is src/paint/.
 #include <fmt/format.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 
 #include "cli/common.h"
+#include "cli/paint_config.h"
 #include "cli/progress.h"
 #include "paint/paint.h"
 #include "print/printer.h"
@@ -17,23 +19,6 @@ namespace fusedep::cli {
 namespace {
 
 namespace fs = std::filesystem;
-
-struct PaintArgs {
-  std::string gcode;
-  std::vector<std::string> color;
-  std::string output;
-  std::string planner = "delay";
-  std::string compare;
-  std::string nozzle;
-  std::string printer;
-  std::string flavor;
-  std::vector<std::string> visibility;
-  double step_volume = 0;
-  double merge_tolerance = -1;
-  int preview_px = 360;
-  ControllerOptions controller_options;
-  CommonOptions common;
-};
 
 std::vector<std::string> SplitList(const std::string& s) {
   std::vector<std::string> out;
@@ -52,7 +37,9 @@ std::vector<std::string> SplitList(const std::string& s) {
 // that an error in a later check stays the only line of a short run.
 class PaintBars {
  public:
+  explicit PaintBars(bool draw) : draw_(draw) {}
   void operator()(const std::string& stage, double fraction) {
+    if (!draw_) return;
     if (stage != stage_) {
       bar_.reset();
       stage_ = stage;
@@ -65,14 +52,58 @@ class PaintBars {
   void Finish() { bar_.reset(); }
 
  private:
+  bool draw_;
   std::unique_ptr<ProgressBar> bar_;
   std::string stage_;
 };
 
+// Refuses a file fusedep has painted already (a second paint would plan over mix commands).
+void RefusePainted(const Toolpath& toolpath, const std::string& name) {
+  const std::string_view head = std::string_view(toolpath.text).substr(0, 1 << 16);
+  if (head.find("\n; painted by fusedep ") != std::string_view::npos ||
+      head.rfind("; painted by fusedep ", 0) == 0)
+    throw Error(fmt::format(
+        "{}: already painted by fusedep (paint the slicer's own G-code; a post-processing script "
+        "must run once)",
+        name));
+}
+
+// The outputs: the painted G-code in place (with its backup) or into the folder, and the
+// preview, plot and metrics into the folder when there is one.
+void WriteOutputs(const PaintArgs& a, const Toolpath& toolpath, const PaintResult& r) {
+  if (a.in_place) {
+    if (a.backup) WriteFileAtomically(a.gcode + ".bak", toolpath.text);
+    WriteFileAtomically(a.gcode, r.gcode);
+  }
+  if (a.output.empty()) return;
+  const fs::path dir = a.output;
+  std::error_code ignored;
+  fs::create_directories(dir, ignored);
+  if (!fs::is_directory(dir))
+    throw Error(fmt::format("{}: cannot create the output folder", dir.string()));
+  if (!a.in_place) WriteFileAtomically(dir / "painted.gcode", r.gcode);
+  SavePng(dir / "preview.png", r.preview);
+  WriteFileAtomically(dir / "layers.svg", r.plot_svg);
+  WriteFileAtomically(dir / "metrics.json", DumpJson(r.metrics, 2) + "\n");
+}
+
+// The one line a post-processing run prints: what was painted, how well, and how much changed.
+void PrintInPlaceSummary(const PaintArgs& a, const nlohmann::json& m) {
+  const char* final_name = std::getenv("SLIC3R_PP_OUTPUT_NAME");  // PrusaSlicer, OrcaSlicer
+  std::printf(
+      "fusedep paint: %s painted in place%s%s (%s): visible DeltaE76 mean %.2f, %lld mix "
+      "changes, %lld moves added, %lld tool changes removed\n",
+      a.gcode.c_str(), final_name ? " for " : "", final_name ? final_name : "", a.planner.c_str(),
+      m.value("de76_mean", 0.0), static_cast<long long>(m.value("mix_changes", 0)),
+      static_cast<long long>(m.value("moves_added", 0)),
+      static_cast<long long>(m["tools"].value("tool_changes_removed", 0)));
+}
+
 void RunPaint(const PaintArgs& a) {
-  PaintBars bars;
+  PaintBars bars(!a.in_place);
   const Toolpath toolpath = LoadToolpath(a.gcode, [&](double f) { bars("read", f); });
   bars.Finish();
+  RefusePainted(toolpath, a.gcode);
   std::vector<std::string> color = a.color;
   if (color.empty()) {
     if (!UsesSeveralTools(toolpath))
@@ -112,15 +143,12 @@ void RunPaint(const PaintArgs& a) {
   bars.Finish();
   for (const std::string& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
 
+  WriteOutputs(a, toolpath, r);
+  if (a.in_place) {
+    PrintInPlaceSummary(a, r.metrics);
+    return;
+  }
   const fs::path dir = a.output;
-  std::error_code ignored;
-  fs::create_directories(dir, ignored);
-  if (!fs::is_directory(dir))
-    throw Error(fmt::format("{}: cannot create the output folder", dir.string()));
-  WriteFileAtomically(dir / "painted.gcode", r.gcode);
-  SavePng(dir / "preview.png", r.preview);
-  WriteFileAtomically(dir / "layers.svg", r.plot_svg);
-  WriteFileAtomically(dir / "metrics.json", DumpJson(r.metrics, 2) + "\n");
   std::printf(
       "%s: %s, visible DeltaE76 mean %.2f (p95 %.2f), DeltaE2000 mean %.2f; %lld steps, "
       "%lld moves added\n",
@@ -147,7 +175,16 @@ void RegisterPaintCommand(CLI::App& app) {
                   "tool[:C0,C1,..]; NAME=SOURCE for one object of a plate (repeatable; "
                   "docs/paint.md). Default for a multi-material slice: tool (the slicer's "
                   "colours)");
-  cmd->add_option("-o,--output", args->output, "Output folder")->required()->check(NonEmptyPath());
+  cmd->add_option("-o,--output", args->output,
+                  "Output folder (painted.gcode, preview.png, layers.svg, metrics.json; with "
+                  "--in-place all but painted.gcode)")
+      ->check(NonEmptyPath());
+  cmd->add_flag("--in-place", args->in_place,
+                "Replace MODEL with the painted G-code (as a slicer's post-processing script: "
+                "the G-code path last); prints one line");
+  cmd->add_flag("--backup", args->backup, "With --in-place: keep the slicer's file as MODEL.bak");
+  cmd->add_option("--config", args->config,
+                  std::string("Options file (JSON; docs/paint.md); default: $") + kPaintConfigEnv);
   cmd->add_option("--planner", args->planner, "optimal, delay, naive or learned")
       ->capture_default_str();
   cmd->add_option("--compare", args->compare,
@@ -174,7 +211,17 @@ void RegisterPaintCommand(CLI::App& app) {
       ->check(CLI::Range(32, 4096));
   AddControllerOptions(cmd, args->controller_options);
   AddCommonOptions(cmd, args->common);
-  cmd->callback([args] {
+  cmd->callback([args, cmd] {
+    if (args->config.empty())
+      if (const char* env = std::getenv(kPaintConfigEnv)) args->config = env;
+    if (!args->config.empty())
+      ApplyPaintConfig(
+          args->config, [cmd](const std::string& o) { return cmd->count(o) > 0; }, *args);
+    if (!args->in_place && args->output.empty())
+      throw Error(
+          "paint: -o DIR is required (or --in-place, to edit the G-code as a slicer's "
+          "post-processing script does)");
+    if (args->backup && !args->in_place) throw Error("paint: --backup needs --in-place");
     ApplyThreads(args->common.threads);
     OutputTransaction outputs;  // every file of the paint, or none
     RunPaint(*args);

@@ -13,10 +13,9 @@ struct CliResult {
   std::string output;  // stdout and stderr together
 };
 
-// Runs `fusedep <args>` through the shell (args are passed as written: quote paths yourself),
-// with the environment variables in `env` (e.g. "FUSEDEP_CACHE_DIR=/tmp/x").
-inline CliResult RunFusedep(const std::string& args, const std::string& env = "") {
-  const std::string cmd = env + " " + FUSEDEP_BINARY + " " + args + " 2>&1 </dev/null";
+// Runs a command line through the shell, stdout and stderr together, stdin empty.
+inline CliResult RunCommand(const std::string& command) {
+  const std::string cmd = command + " 2>&1 </dev/null";
   CliResult r;
   FILE* pipe = ::popen(cmd.c_str(), "r");
   if (!pipe) return r;
@@ -26,6 +25,12 @@ inline CliResult RunFusedep(const std::string& args, const std::string& env = ""
   const int raw = ::pclose(pipe);
   r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
   return r;
+}
+
+// Runs `fusedep <args>` through the shell (args are passed as written: quote paths yourself),
+// with the environment variables in `env` (e.g. "FUSEDEP_CACHE_DIR=/tmp/x").
+inline CliResult RunFusedep(const std::string& args, const std::string& env = "") {
+  return RunCommand(env + " " + FUSEDEP_BINARY + " " + args);
 }
 
 inline std::string Quote(const std::string& s) { return "'" + s + "'"; }
