@@ -1,17 +1,23 @@
 // Benchmarks of fusedep paint on a synthetic 1 M-move slice (a 100 mm tall cylinder at 0.2 mm
 // layers: two perimeters of 720 segments, rectilinear infill, retractions and travel per
 // layer): the reader and writer alone, and the whole pipeline with delay and with optimal, in
-// one process. Counters: moves, steps, and peak resident memory so far (MiB).
+// one process, colour bands along Z; and with delay from a textured mesh of the cylinder (256
+// segments, 128 rings: 65 k triangles, as dense as a scanned model's; a 64 x 32 px texture of
+// vertical bands), against the same pipeline with the gradient. Counters: moves, steps, and peak
+// resident memory so far (MiB).
 //
 // Run with 2 threads (OMP_NUM_THREADS=2) for the 2-core figures.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <numbers>
 #include <string>
 
 #include "bench_support.h"
 #include "control/optimal.h"
+#include "image/image.h"
 #include "paint/paint.h"
 
 namespace fusedep {
@@ -83,13 +89,55 @@ void BM_PaintReadWrite(benchmark::State& state) {
   }
 }
 
-void PaintWith(benchmark::State& state, const std::string& planner) {
+// A textured mesh of the synthetic cylinder (its outer surface: the external perimeter's centre
+// line at r = 20 mm is half a bead inside it) in a temporary folder, once; returns the OBJ.
+const std::string& CylinderMesh() {
+  static const std::string obj = [] {
+    const auto dir = std::filesystem::temp_directory_path() / "fusedep-bench-mesh";
+    std::filesystem::create_directories(dir);
+    Image tex;
+    tex.width = 64;
+    tex.height = 32;
+    tex.rgb.resize(tex.Pixels() * 3);
+    for (std::size_t i = 0; i < tex.Pixels(); ++i) {
+      const int band = static_cast<int>(i % 64) / 16;
+      const std::uint8_t c[4][3] = {{230, 30, 30}, {240, 210, 40}, {30, 60, 230}, {30, 170, 70}};
+      for (int k = 0; k < 3; ++k) tex.rgb[i * 3 + k] = c[band][k];
+    }
+    SavePng(dir / "bands.png", tex);
+    std::ofstream(dir / "cylinder.mtl") << "newmtl side\nKd 1 1 1\nmap_Kd bands.png\n";
+    constexpr int kSeg = 256, kRings = 128;
+    const double r = 20.225, h = 100.0;
+    std::string o = "mtllib cylinder.mtl\n";
+    for (int i = 0; i <= kRings; ++i)
+      for (int k = 0; k <= kSeg; ++k) {
+        const double a = 2 * std::numbers::pi * k / kSeg;
+        Append(o, "v %.4f %.4f %.4f\n", 110 + r * std::cos(a), 110 + r * std::sin(a),
+               h * i / kRings);
+        Append(o, "vt %.5f %.5f %.1f\n", double(k) / kSeg, double(i) / kRings, 0);
+      }
+    o += "usemtl side\n";
+    for (int i = 0; i < kRings; ++i)
+      for (int k = 0; k < kSeg; ++k) {
+        const int a = i * (kSeg + 1) + k + 1, b = a + 1, c = a + kSeg + 2, d = a + kSeg + 1;
+        o += "f " + std::to_string(a) + "/" + std::to_string(a) + " " + std::to_string(b) + "/" +
+             std::to_string(b) + " " + std::to_string(c) + "/" + std::to_string(c) + "\n";
+        o += "f " + std::to_string(a) + "/" + std::to_string(a) + " " + std::to_string(c) + "/" +
+             std::to_string(c) + " " + std::to_string(d) + "/" + std::to_string(d) + "\n";
+      }
+    std::ofstream(dir / "cylinder.obj") << o;
+    return (dir / "cylinder.obj").string();
+  }();
+  return obj;
+}
+
+void PaintWith(benchmark::State& state, const std::string& planner,
+               const std::string& color = "gradient:z:#e02020,#f0d020,#2040e0,#20a040") {
   const std::string& text = SyntheticGcode();
   const GamutMap& gamut = bench::DefaultGamut();
   for (auto _ : state) {
     const Toolpath tp = ReadToolpath(text);
-    const auto source =
-        MakeColorSource("gradient:z:#e02020,#f0d020,#2040e0,#20a040", ObjectBox(tp));
+    const auto source = MakeColorSource(color, ObjectBox(tp));
     PaintSettings s;
     s.planner = planner;
     const PaintResult r =
@@ -101,10 +149,14 @@ void PaintWith(benchmark::State& state, const std::string& planner) {
 
 void BM_PaintDelay(benchmark::State& state) { PaintWith(state, "delay"); }
 void BM_PaintOptimal(benchmark::State& state) { PaintWith(state, "optimal"); }
+void BM_PaintMeshDelay(benchmark::State& state) {
+  PaintWith(state, "delay", "mesh:" + CylinderMesh() + ":0,0,0");
+}
 
 BENCHMARK(BM_PaintReadWrite)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK(BM_PaintDelay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK(BM_PaintOptimal)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+BENCHMARK(BM_PaintMeshDelay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 
 }  // namespace
 }  // namespace fusedep

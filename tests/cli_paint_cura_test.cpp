@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <memory>
 #include <numbers>
 
 #include "support/paint_runs.h"
@@ -24,27 +25,16 @@ using testing::Quote;
 constexpr const char* kStartWithoutPrime =
     "machine_start_gcode=G28 ;Home\nG1 Z15.0 F6000 ;Move the platform down 15mm\nG92 E0";
 
-class CliPaintCura : public ::testing::Test {
+class CliPaintCura : public testing::PlainPaintSuite {
  protected:
   static void SetUpTestSuite() {
-    if (!testing::CuraMissing().empty()) return;
-    dir_ = new testing::TempDir();
-    testing::Bands(*dir_ / "bands.png", testing::kRed, testing::kBlue);
-    testing::SliceCura({{PaintData("data/models/mushroom.stl"), 0, {}}}, {kStartWithoutPrime},
-                       *dir_ / "plain.gcode");
-    plain_ = new Painted(PaintNaive(*dir_ / "plain.gcode", Source(), *dir_ / "plain"));
-  }
-  static void TearDownTestSuite() {
-    delete plain_;
-    delete dir_;
-    plain_ = nullptr;
-    dir_ = nullptr;
+    Start(testing::CuraMissing(), [](const fs::path& gcode) {
+      testing::SliceCura({{PaintData("data/models/mushroom.stl"), 0, {}}}, {kStartWithoutPrime},
+                         gcode);
+    });
   }
   void SetUp() override {
     if (const std::string why = testing::CuraMissing(); !why.empty()) GTEST_SKIP() << why;
-  }
-  static std::string Source() {
-    return "--color " + Quote("image:" + (*dir_ / "bands.png").string() + ":-y");
   }
   // The mushroom sliced by Cura with its stock start code and `settings`, painted as the slice
   // without the prime was.
@@ -53,12 +43,7 @@ class CliPaintCura : public ::testing::Test {
     testing::SliceCura({{PaintData("data/models/mushroom.stl"), 0, {}}}, settings, gcode);
     return PaintNaive(gcode, Source(), *dir_ / name);
   }
-  static testing::TempDir* dir_;
-  static Painted* plain_;
 };
-
-testing::TempDir* CliPaintCura::dir_ = nullptr;
-Painted* CliPaintCura::plain_ = nullptr;
 
 TEST_F(CliPaintCura, TheStockPrimeLeavesTheObjectsMixesUnchanged) {
   const Painted p = SliceAndPaint("prime", {});

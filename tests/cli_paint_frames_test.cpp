@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
+#include <memory>
 #include <nlohmann/json.hpp>
 
 #include "image/image.h"
@@ -29,26 +31,15 @@ using testing::Quote;
 
 // The mushroom (a wide cap over a thin stem: PrusaSlicer supports the cap) sliced plainly and
 // painted once for every test of the suite: red and blue bands projected from the front.
-class CliPaintFrames : public ::testing::Test {
+class CliPaintFrames : public testing::PlainPaintSuite {
  protected:
   static void SetUpTestSuite() {
-    if (!testing::HavePrusaSlicer()) return;
-    dir_ = new testing::TempDir();
-    Bands(*dir_ / "bands.png", kRed, kBlue);
-    testing::SliceWith(PaintData("data/models/mushroom.stl"), "", *dir_ / "plain.gcode");
-    plain_ = new Painted(PaintNaive(*dir_ / "plain.gcode", Source(), *dir_ / "plain"));
-  }
-  static void TearDownTestSuite() {
-    delete plain_;
-    delete dir_;
-    plain_ = nullptr;
-    dir_ = nullptr;
+    Start(testing::HavePrusaSlicer() ? "" : "no prusa-slicer", [](const fs::path& gcode) {
+      testing::SliceWith(PaintData("data/models/mushroom.stl"), "", gcode);
+    });
   }
   void SetUp() override {
     if (!testing::HavePrusaSlicer()) GTEST_SKIP() << "prusa-slicer is not installed";
-  }
-  static std::string Source() {
-    return "--color " + Quote("image:" + (*dir_ / "bands.png").string() + ":-y");
   }
   // Slices the mushroom with `extra` settings, paints it as the plain slice was, and expects the
   // same frame and the same mixes on the object's outer walls.
@@ -57,12 +48,7 @@ class CliPaintFrames : public ::testing::Test {
     testing::SliceWith(PaintData("data/models/mushroom.stl"), extra, gcode);
     testing::ExpectSameWallMixes(PaintNaive(gcode, Source(), *dir_ / name), *plain_);
   }
-  static testing::TempDir* dir_;
-  static Painted* plain_;
 };
-
-testing::TempDir* CliPaintFrames::dir_ = nullptr;
-Painted* CliPaintFrames::plain_ = nullptr;
 
 TEST_F(CliPaintFrames, AnIntroLineInTheStartCodeLeavesTheObjectsMixesUnchanged) {
   // PrusaSlicer's stock start code for its printers draws a purge line at y = -3 mm.
@@ -98,6 +84,61 @@ TEST_F(CliPaintFrames, ATexturedMeshSlicedWithSupportsPaints) {
   // The texture's bands blend over millimetres, so steps cut at other places differ a little.
   EXPECT_GT(c.matched, 500);
   EXPECT_LT(c.differing, c.matched / 20) << c.differing << " of " << c.matched;
+}
+
+// The textured test mesh as exporters write it: an MTL from Windows (map_Kd .\\stripes.png, with
+// options), which paints as the original with a warning; and the same cylinder coloured by its
+// vertices (MeshLab's v x y z r g b), red at the bottom and blue at the top.
+TEST_F(CliPaintFrames, MeshesAsExportersWriteThemPaint) {
+  const fs::path mesh = PaintData("tests/data/paint/textured-cylinder.obj");
+  const fs::path gcode = *dir_ / "exported.gcode";
+  testing::SliceWith(mesh, "", gcode);
+  const Painted plain =
+      PaintNaive(gcode, "--color " + Quote("mesh:" + mesh.string()), *dir_ / "exported-plain");
+  const fs::path copy = *dir_ / "windows";
+  fs::create_directories(copy);
+  fs::copy_file(PaintData("tests/data/paint/stripes.png"), copy / "stripes.png");
+  std::ofstream(copy / "textured-cylinder.mtl")
+      << "newmtl side\r\nKd 0.8 0.8 0.8\r\nmap_Kd -s 1 1 1 -o 0 0 0 .\\stripes.png\r\n"
+         "newmtl cap\r\nKd 0.5 0.25 0.125\r\n";
+  fs::copy_file(mesh, copy / "textured-cylinder.obj");
+  const Painted windows =
+      PaintNaive(gcode, "--color " + Quote("mesh:" + (copy / "textured-cylinder.obj").string()),
+                 *dir_ / "exported-windows");
+  EXPECT_NE(windows.output.find("warning: "), std::string::npos) << windows.output;
+  EXPECT_NE(windows.output.find("read as 'stripes.png'"), std::string::npos) << windows.output;
+  ASSERT_TRUE(windows.metrics.is_object());
+  EXPECT_EQ(windows.metrics["warnings"].size(), 1u);
+  const auto c = testing::CompareWallMixes(testing::WallMixes(windows.program),
+                                           testing::WallMixes(plain.program), 1e-9);
+  EXPECT_GT(c.matched, 500);
+  EXPECT_EQ(c.differing, 0);
+  // Vertex colours: each vertex red to blue with its height, no MTL.
+  std::string obj;
+  for (const std::string& line : testing::SplitLines(ReadFile(mesh))) {
+    if (line.rfind("mtllib", 0) == 0 || line.rfind("usemtl", 0) == 0) continue;
+    if (line.rfind("v ", 0) == 0) {
+      const double z = std::stod(line.substr(line.rfind(' ')));
+      obj += line + " " + std::to_string(1 - z / 12) + " 0 " + std::to_string(z / 12) + "\n";
+    } else {
+      obj += line + "\n";
+    }
+  }
+  std::ofstream(*dir_ / "vertex-colours.obj") << obj;
+  const Painted vc =
+      PaintNaive(gcode, "--color " + Quote("mesh:" + (*dir_ / "vertex-colours.obj").string()),
+                 *dir_ / "exported-vc");
+  std::vector<double> bottom, top;
+  for (const auto& m : vc.program.moves)
+    if (m.deposit > 0 && testing::IsOuterWall(m.type) && !m.mix.empty()) {
+      if (m.z1 < 1.5 && bottom.empty()) bottom = m.mix;
+      if (m.z1 > 11) top = m.mix;
+    }
+  ASSERT_FALSE(bottom.empty());
+  ASSERT_FALSE(top.empty());
+  double d = 0;
+  for (std::size_t i = 0; i < top.size(); ++i) d = std::max(d, std::abs(top[i] - bottom[i]));
+  EXPECT_GT(d, 0.2);
 }
 
 // A plate of a box and a cylinder, each labelled, with a different image each (red | blue on the

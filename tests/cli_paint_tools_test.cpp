@@ -93,7 +93,7 @@ TEST_F(CliPaintTools, ATwoPartObjectPaintsEachPartInItsToolsColour) {
                naive = m["baselines"][1]["de76_mean"];
   EXPECT_LT(optimal, delay);
   EXPECT_LT(delay, naive);
-  testing::Painted painted{m, testing::RunGcode(ReadFile(out / "painted.gcode"), 5)};
+  testing::Painted painted{m, testing::RunGcode(ReadFile(out / "painted.gcode"), 5), r.output};
   testing::CheckCorrespondence(testing::RunGcode(ReadFile(gcode), 5), painted.program);
   ExpectOneExtruder(gcode, painted);
   // Naive: each part's walls carry its tool's colour's mix, the mix a uniform paint of that

@@ -1,6 +1,7 @@
 // The textured-mesh colour source: exact nearest surface point (against brute force), barycentric
 // UV interpolation and texture lookup (against hand-computed values), Kd-only materials,
-// placement on the G-code's box, and the loader's errors.
+// placement on the G-code's box, the loader's errors, and meshes as exporters write them (texture
+// paths from another machine, map_Kd options, per-vertex colours).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -204,6 +205,89 @@ TEST_F(PaintMeshErrors, MissingFilesAndMissingUvsAreOneLineErrors) {
   const Box box{{-9.8, -9.8, 0.2}, {9.8, 9.8, 12}};
   const auto s = MakeColorSource("mesh:" + MeshPath() + ":0,0,0", box);
   EXPECT_NEAR(s->At({0, 0, 12.5})[0], 0.5, 1e-6);
+}
+
+// An MTL written on Windows or on another machine names its texture by a path that does not exist
+// here; the texture is found by its file name in the OBJ's folder, with a warning.
+TEST_F(PaintMeshErrors, TexturePathsFromAnotherMachineAreFoundByName) {
+  fs::copy_file(testing::PaintData("tests/data/paint/stripes.png"), dir_ / "stripes.png");
+  const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n";
+  Write("plain.mtl", "newmtl t\nmap_Kd stripes.png\n");
+  const TexturedMesh plain = LoadTexturedMesh(
+      Write("plain.obj", "mtllib plain.mtl\n" + tri + "usemtl t\nf 1/1 2/2 3/3\n"));
+  EXPECT_TRUE(plain.warnings.empty());
+  int k = 0;
+  for (const char* path : {".\\stripes.png", "C:\\Users\\someone\\scan\\stripes.png",
+                           "/home/someone/scan/stripes.png"}) {
+    SCOPED_TRACE(path);
+    const std::string n = std::to_string(k++);
+    Write(n + ".mtl", std::string("newmtl t\nKd 0.8 0.8 0.8\nmap_Kd ") + path + "\n");
+    const TexturedMesh m = LoadTexturedMesh(
+        Write(n + ".obj", "mtllib " + n + ".mtl\n" + tri + "usemtl t\nf 1/1 2/2 3/3\n"));
+    ASSERT_EQ(m.textures.size(), 1u);
+    EXPECT_EQ(m.textures[0].linear, plain.textures[0].linear);
+    ASSERT_EQ(m.warnings.size(), 1u);
+    EXPECT_NE(m.warnings[0].find(std::string("texture '") + path +
+                                 "' of material 't' read as 'stripes.png'"),
+              std::string::npos)
+        << m.warnings[0];
+  }
+  Write("x.mtl", "newmtl t\nmap_Kd .\\absent.png\n");
+  const std::string absent = Write("x.obj", "mtllib x.mtl\n" + tri + "usemtl t\nf 1/1 2/2 3/3\n");
+  EXPECT_NE(Error(absent).find("texture '.\\absent.png' of material 't' not found"),
+            std::string::npos)
+      << Error(absent);
+}
+
+// map_Kd -o and -s map a UV to u s + o before the lookup; -clamp on clamps it to [0, 1].
+TEST_F(PaintMeshErrors, MapKdOffsetScaleAndClampMoveTheLookup) {
+  fs::copy_file(testing::PaintData("tests/data/paint/stripes.png"), dir_ / "stripes.png");
+  const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n";
+  auto mesh = [&](const std::string& name, const std::string& options) {
+    Write(name + ".mtl", "newmtl t\nmap_Kd " + options + " stripes.png\n");
+    return LoadTexturedMesh(
+        Write(name + ".obj", "mtllib " + name + ".mtl\n" + tri + "usemtl t\nf 1/1 2/2 3/3\n"));
+  };
+  const TexturedMesh offset = mesh("o", "-o 0.25 0 0"), scale = mesh("s", "-s 0.5 1 1"),
+                     clamp = mesh("c", "-o 0.5 0 0 -clamp on"), plain = mesh("p", "");
+  // At barycentric (0.8, 0.1, 0.1) of the triangle the UV is (0.1, 0.1).
+  const Vec bary{0.8, 0.1, 0.1};
+  auto expect = [](const Vec& got, const Vec& want) {  // textures hold floats
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(got[i], want[i], 1e-7);
+  };
+  expect(MeshColor(offset, 0, bary), SampleTexture(plain.textures[0], 0.35, 0.1));
+  expect(MeshColor(scale, 0, bary), SampleTexture(plain.textures[0], 0.05, 0.1));
+  // UV (0.8, 0.1) + 0.5 = 1.3: clamped to the right edge, the last band's green (30, 170, 70),
+  // where wrapping would give u 0.3, between red and yellow.
+  const Vec at_edge = MeshColor(clamp, 0, {0.1, 0.8, 0.1});
+  expect(at_edge, {color::SrgbToLinear(30 / 255.0), color::SrgbToLinear(170 / 255.0),
+                   color::SrgbToLinear(70 / 255.0)});
+}
+
+// Per-vertex colours (v x y z r g b, sRGB in [0, 1]) colour a mesh without materials, interpolated
+// in linear light; a textured material still takes its texture, a Kd-only one the vertex colours.
+TEST_F(PaintMeshErrors, VertexColoursAreAColourSource) {
+  const std::string verts = "v 0 0 0 1 0 0\nv 1 0 0 0 0 1\nv 0 1 0 0.5 0.5 0.5\n";
+  const TexturedMesh m = LoadTexturedMesh(Write("vc.obj", verts + "f 1 2 3\n"));
+  ASSERT_EQ(m.vertex_colors.size(), 3u);
+  auto expect = [](const Vec& got, const Vec& want) {
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(got[i], want[i], 1e-6) << i;
+  };
+  expect(MeshColor(m, 0, {1, 0, 0}), {1, 0, 0});
+  // sRGB 0.5 is linear ((0.5 + 0.055) / 1.055)^2.4 = 0.2140411 (IEC 61966-2-1).
+  expect(MeshColor(m, 0, {0, 0, 1}), {0.2140411, 0.2140411, 0.2140411});
+  expect(MeshColor(m, 0, {0.5, 0.5, 0}), {0.5, 0, 0.5});  // linear light, not sRGB
+  Write("kd.mtl", "newmtl k\nKd 0 1 0\n");
+  const TexturedMesh kd =
+      LoadTexturedMesh(Write("vk.obj", "mtllib kd.mtl\n" + verts + "usemtl k\nf 1 2 3\n"));
+  expect(MeshColor(kd, 0, {1, 0, 0}), {1, 0, 0});
+  // Through the colour source spec, placed with an offset.
+  const auto s =
+      MakeColorSource("mesh:" + (dir_ / "vc.obj").string() + ":0,0,0", Box{{0, 0, 0}, {1, 1, 0}});
+  expect(s->At({0, 0, 0.1}), {1, 0, 0});
+  // Some vertices without a colour, and no materials: nothing colours the mesh.
+  const std::string some = Write("some.obj", "v 0 0 0 1 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  EXPECT_NE(Error(some).find("no vertex colours"), std::string::npos) << Error(some);
 }
 
 }  // namespace

@@ -45,6 +45,15 @@ class ColorSource {
     (void)tool;
     return At(p);
   }
+  // The colour of extrusion that is not seen (visibility weight 0: infill, inner walls, supports),
+  // which scores nothing and which the planners replace by the next seen colour: a source may
+  // answer it approximately when the exact answer is costly (a mesh: the triangle of the nearest
+  // sample instead of the nearest triangle). Default: AtTool.
+  virtual std::array<double, 3> AtHidden(const std::array<double, 3>& p, int tool) const {
+    return AtTool(p, tool);
+  }
+  // What the source noticed while loading (one line each: a texture found by its file name).
+  virtual std::vector<std::string> Warnings() const { return {}; }
   // The direction the source is best seen from (unit vector towards the viewer): the preview's
   // first view.
   virtual std::array<double, 3> View() const = 0;

@@ -44,6 +44,33 @@ MeshTexture LoadTexture(const fs::path& file) {
   return t;
 }
 
+// A texture path written on another machine: backslashes (Windows' ".\\NAME.jpg"), a drive letter
+// or an absolute path.
+bool ForeignPath(const std::string& p) {
+  return p.find('\\') != std::string::npos || fs::path(p).is_absolute() ||
+         (p.size() > 1 && p[1] == ':');
+}
+
+// The texture file a material names: its path relative to the OBJ's folder, or for a path from
+// another machine its file name in the OBJ's folder (with a warning).
+fs::path TextureFile(const fs::path& base, const std::string& texname, const std::string& material,
+                     const std::string& name, std::vector<std::string>& warnings) {
+  if (!ForeignPath(texname)) {
+    const fs::path file = base / texname;
+    if (fs::is_regular_file(file)) return file;
+  }
+  const std::string leaf = texname.substr(texname.find_last_of("/\\") + 1);
+  const fs::path beside = base / leaf;
+  if (!leaf.empty() && leaf != texname && fs::is_regular_file(beside)) {
+    warnings.push_back(
+        fmt::format("{}: texture '{}' of material '{}' read as '{}' in the OBJ's folder", name,
+                    texname, material, leaf));
+    return beside;
+  }
+  throw Error(fmt::format("{}: texture '{}' of material '{}' not found ({})", name, texname,
+                          material, (leaf == texname ? base / texname : beside).string()));
+}
+
 void ReadMaterials(const tinyobj::ObjReader& reader, const fs::path& base, const std::string& name,
                    TexturedMesh& mesh) {
   for (const tinyobj::material_t& m : reader.GetMaterials()) {
@@ -51,12 +78,13 @@ void ReadMaterials(const tinyobj::ObjReader& reader, const fs::path& base, const
     mm.name = m.name;
     for (int i = 0; i < 3; ++i) mm.kd[i] = std::clamp(double(m.diffuse[i]), 0.0, 1.0);
     if (!m.diffuse_texname.empty()) {
-      const fs::path file = base / m.diffuse_texname;
-      if (!fs::is_regular_file(file))
-        throw Error(fmt::format("{}: texture '{}' of material '{}' not found ({})", name,
-                                m.diffuse_texname, m.name, file.string()));
+      const fs::path file = TextureFile(base, m.diffuse_texname, m.name, name, mesh.warnings);
       mm.texture = static_cast<int>(mesh.textures.size());
       mesh.textures.push_back(LoadTexture(file));
+      const tinyobj::texture_option_t& o = m.diffuse_texopt;
+      mm.uv_scale = {o.scale[0], o.scale[1]};
+      mm.uv_offset = {o.origin_offset[0], o.origin_offset[1]};
+      mm.clamp = o.clamp;
     }
     mesh.materials.push_back(std::move(mm));
   }
@@ -66,15 +94,25 @@ void ReadFaces(const tinyobj::ObjReader& reader, const std::string& name, Textur
   const tinyobj::attrib_t& attrib = reader.GetAttrib();
   for (std::size_t v = 0; v + 2 < attrib.vertices.size(); v += 3)
     mesh.vertices.push_back({attrib.vertices[v], attrib.vertices[v + 1], attrib.vertices[v + 2]});
+  if (attrib.colors.size() == attrib.vertices.size())  // every vertex has a colour (sRGB)
+    for (std::size_t v = 0; v + 2 < attrib.colors.size(); v += 3)
+      mesh.vertex_colors.push_back(
+          {color::SrgbToLinear(std::clamp(double(attrib.colors[v]), 0.0, 1.0)),
+           color::SrgbToLinear(std::clamp(double(attrib.colors[v + 1]), 0.0, 1.0)),
+           color::SrgbToLinear(std::clamp(double(attrib.colors[v + 2]), 0.0, 1.0))});
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
     const auto& idx = shape.mesh.indices;
     for (std::size_t f = 0; f < shape.mesh.num_face_vertices.size(); ++f) {
       if (shape.mesh.num_face_vertices[f] != 3) continue;  // lines and points: no surface
-      const int material = shape.mesh.material_ids[f];
-      if (material < 0 || material >= static_cast<int>(mesh.materials.size()))
-        throw Error(fmt::format("{}: face {} of '{}' has no material (usemtl)", name,
-                                mesh.faces.size() + 1, shape.name));
-      const bool textured = mesh.materials[static_cast<std::size_t>(material)].texture >= 0;
+      int material = shape.mesh.material_ids[f];
+      if (material < 0 || material >= static_cast<int>(mesh.materials.size())) {
+        if (mesh.vertex_colors.empty())
+          throw Error(fmt::format("{}: face {} of '{}' has no material (usemtl)", name,
+                                  mesh.faces.size() + 1, shape.name));
+        material = -1;  // coloured by its vertices
+      }
+      const bool textured =
+          material >= 0 && mesh.materials[static_cast<std::size_t>(material)].texture >= 0;
       std::array<std::int32_t, 3> face{};
       std::array<double, 6> uv{};
       for (int k = 0; k < 3; ++k) {
@@ -123,7 +161,12 @@ class MeshSource : public ColorSource {
     const MeshNearest::Hit hit = nearest_.Nearest(Sub(p, offset_));
     return MeshColor(mesh_, hit.face, hit.at.bary);
   }
+  Vec AtHidden(const Vec& p, int) const override {
+    const MeshNearest::Hit hit = nearest_.NearSample(Sub(p, offset_));
+    return MeshColor(mesh_, hit.face, hit.at.bary);
+  }
   Vec View() const override { return {0, -1, 0}; }
+  std::vector<std::string> Warnings() const override { return mesh_.warnings; }
 
  private:
   TexturedMesh mesh_;
@@ -169,8 +212,10 @@ TexturedMesh LoadTexturedMesh(const std::string& obj_path) {
         fmt::format("{}: its MTL library is missing: {}", obj_path, FirstLine(warn.substr(p))));
   if (const auto p = warn.find("not found in .mtl"); p != std::string::npos)
     throw Error(fmt::format("{}: {}", obj_path, FirstLine(warn.substr(warn.rfind('\n', p) + 1))));
-  if (reader.GetMaterials().empty())
-    throw Error(fmt::format("{}: no materials (the OBJ names no MTL library, mtllib)", obj_path));
+  const tinyobj::attrib_t& attrib = reader.GetAttrib();
+  if (reader.GetMaterials().empty() && attrib.colors.size() != attrib.vertices.size())
+    throw Error(fmt::format(
+        "{}: no materials (the OBJ names no MTL library, mtllib) and no vertex colours", obj_path));
   TexturedMesh mesh;
   ReadMaterials(reader, base, obj_path, mesh);
   ReadFaces(reader, obj_path, mesh);
@@ -272,6 +317,18 @@ MeshNearest::MeshNearest(const TexturedMesh& mesh) : index_(std::make_unique<Ind
 
 MeshNearest::~MeshNearest() = default;
 
+MeshNearest::Hit MeshNearest::NearSample(const Vec& p) const {
+  const Index& ix = *index_;
+  std::uint32_t first = 0;
+  double first_d2 = 0;
+  ix.tree->knnSearch(p.data(), 1, &first, &first_d2);
+  const auto& t = ix.mesh->faces[static_cast<std::size_t>(ix.face[first])];
+  return {ix.face[first],
+          ClosestPointOnTriangle(p, ix.mesh->vertices[static_cast<std::size_t>(t[0])],
+                                 ix.mesh->vertices[static_cast<std::size_t>(t[1])],
+                                 ix.mesh->vertices[static_cast<std::size_t>(t[2])])};
+}
+
 MeshNearest::Hit MeshNearest::Nearest(const Vec& p) const {
   const Index& ix = *index_;
   const TexturedMesh& mesh = *ix.mesh;
@@ -281,12 +338,10 @@ MeshNearest::Hit MeshNearest::Nearest(const Vec& p) const {
                                   mesh.vertices[static_cast<std::size_t>(t[1])],
                                   mesh.vertices[static_cast<std::size_t>(t[2])]);
   };
-  std::uint32_t first = 0;
-  double first_d2 = 0;
-  ix.tree->knnSearch(p.data(), 1, &first, &first_d2);
-  Hit best{ix.face[first], exact(ix.face[first])};
+  Hit best = NearSample(p);
   const double radius = std::sqrt(best.at.distance2) + ix.reach;
-  std::vector<std::pair<std::uint32_t, double>> found;
+  thread_local std::vector<std::pair<std::uint32_t, double>> found;  // kept: no allocation
+  found.clear();
   ix.tree->radiusSearch(p.data(), radius * radius * (1 + 1e-12), found,
                         nanoflann::SearchParams(32, 0, false));
   for (const auto& [i, d2] : found) {
@@ -299,12 +354,20 @@ MeshNearest::Hit MeshNearest::Nearest(const Vec& p) const {
   return best;
 }
 
-std::array<double, 3> SampleTexture(const MeshTexture& t, double u, double v) {
+std::array<double, 3> SampleTexture(const MeshTexture& t, double u, double v, bool clamp) {
   // Pixel centres at (x + 0.5) / w; v up, so row 0 (the top) is v near 1.
-  const double x = (u - std::floor(u)) * t.width - 0.5;
-  const double y = (1 - (v - std::floor(v))) * t.height - 0.5;
+  if (clamp) {
+    u = std::clamp(u, 0.0, 1.0);
+    v = std::clamp(v, 0.0, 1.0);
+  }
+  const double x = clamp ? std::clamp(u * t.width - 0.5, 0.0, t.width - 1.0)
+                         : (u - std::floor(u)) * t.width - 0.5;
+  const double y = clamp ? std::clamp((1 - v) * t.height - 0.5, 0.0, t.height - 1.0)
+                         : (1 - (v - std::floor(v))) * t.height - 0.5;
   const double fx = x - std::floor(x), fy = y - std::floor(y);
-  auto wrap = [](long i, int n) { return static_cast<std::size_t>(((i % n) + n) % n); };
+  auto wrap = [clamp](long i, int n) {
+    return static_cast<std::size_t>(clamp ? std::min<long>(i, n - 1) : ((i % n) + n) % n);
+  };
   const long x0 = static_cast<long>(std::floor(x)), y0 = static_cast<long>(std::floor(y));
   const std::size_t xs[2] = {wrap(x0, t.width), wrap(x0 + 1, t.width)};
   const std::size_t ys[2] = {wrap(y0, t.height), wrap(y0 + 1, t.height)};
@@ -320,13 +383,26 @@ std::array<double, 3> SampleTexture(const MeshTexture& t, double u, double v) {
 }
 
 std::array<double, 3> MeshColor(const TexturedMesh& mesh, std::int32_t face, const Vec& bary) {
-  const MeshMaterial& m =
-      mesh.materials[static_cast<std::size_t>(mesh.face_material[static_cast<std::size_t>(face)])];
-  if (m.texture < 0) return m.kd;
-  const auto& uv = mesh.face_uv[static_cast<std::size_t>(face)];
-  const double u = bary[0] * uv[0] + bary[1] * uv[2] + bary[2] * uv[4];
-  const double v = bary[0] * uv[1] + bary[1] * uv[3] + bary[2] * uv[5];
-  return SampleTexture(mesh.textures[static_cast<std::size_t>(m.texture)], u, v);
+  const auto f = static_cast<std::size_t>(face);
+  const std::int32_t material = mesh.face_material[f];
+  const MeshMaterial* m =
+      material >= 0 ? &mesh.materials[static_cast<std::size_t>(material)] : nullptr;
+  if (m && m->texture >= 0) {
+    const auto& uv = mesh.face_uv[f];
+    const double u = bary[0] * uv[0] + bary[1] * uv[2] + bary[2] * uv[4];
+    const double v = bary[0] * uv[1] + bary[1] * uv[3] + bary[2] * uv[5];
+    return SampleTexture(mesh.textures[static_cast<std::size_t>(m->texture)],
+                         u * m->uv_scale[0] + m->uv_offset[0], v * m->uv_scale[1] + m->uv_offset[1],
+                         m->clamp);
+  }
+  if (!mesh.vertex_colors.empty()) {
+    Vec c{};
+    for (int k = 0; k < 3; ++k)
+      for (int i = 0; i < 3; ++i)
+        c[i] += bary[k] * mesh.vertex_colors[static_cast<std::size_t>(mesh.faces[f][k])][i];
+    return c;
+  }
+  return m ? m->kd : Vec{1, 1, 1};
 }
 
 std::array<double, 3> FitMesh(const TexturedMesh& mesh, const Box& object,

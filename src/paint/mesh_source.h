@@ -2,9 +2,15 @@
 // mesh's surface (`fusedep paint --color mesh:MODEL.obj[:DX,DY,DZ]`, docs/paint.md).
 //
 // Loading (tinyobjloader): an OBJ with its MTL library (`mtllib`, found beside the OBJ), faces
-// triangulated. Units are mm. Every face needs a material (`usemtl`); a material's colour is its
-// diffuse texture `map_Kd` (PNG or JPEG, path relative to the MTL's folder) when it has one, else
-// its `Kd` (read as linear RGB). Kd is not multiplied into a texture.
+// triangulated. Units are mm. A face's colour is its material's diffuse texture `map_Kd` (PNG or
+// JPEG, path relative to the OBJ's folder) when it has one, else the OBJ's per-vertex colours
+// (`v x y z r g b`, sRGB in [0, 1], as MeshLab and photogrammetry tools write them; interpolated
+// in linear light) when every vertex has one, else its material's `Kd` (read as linear RGB). Kd
+// is not multiplied into a texture. Every face needs a material (`usemtl`) unless the OBJ has
+// vertex colours. A texture path written on another machine (Windows' ".\NAME.jpg" or
+// "C:\...\NAME.jpg", an absolute path) is looked up by its file name in the OBJ's folder, with a
+// warning. `map_Kd` options: -o u v (offset) and -s u v (scale) map a UV to u s_u + o_u,
+// v s_v + o_v; -clamp on clamps instead of wrapping; the others are read and ignored.
 //
 // Texture lookup: the surface point's UV is the barycentric interpolation of its triangle's
 // corner UVs; u runs right and v up (OBJ's convention: v = 0 is the image's bottom row). UVs
@@ -45,6 +51,8 @@ struct MeshMaterial {
   std::string name;
   std::array<double, 3> kd{1, 1, 1};  // linear RGB
   int texture = -1;                   // index into TexturedMesh::textures, -1: Kd only
+  std::array<double, 2> uv_scale{1, 1}, uv_offset{0, 0};  // map_Kd -s and -o
+  bool clamp = false;                                     // map_Kd -clamp on
 };
 
 struct MeshTexture {
@@ -56,9 +64,11 @@ struct TexturedMesh {
   std::vector<std::array<double, 3>> vertices;     // mm
   std::vector<std::array<std::int32_t, 3>> faces;  // vertex indices
   std::vector<std::array<double, 6>> face_uv;      // u0 v0 u1 v1 u2 v2 (unused without texture)
-  std::vector<std::int32_t> face_material;         // index into materials
+  std::vector<std::int32_t> face_material;         // index into materials, -1: none
   std::vector<MeshMaterial> materials;
   std::vector<MeshTexture> textures;
+  std::vector<std::array<double, 3>> vertex_colors;  // linear RGB per vertex, or empty
+  std::vector<std::string> warnings;                 // one line each
 };
 
 // Reads an OBJ, its MTL and textures. Throws Error (one line, naming the file) for a missing or
@@ -86,6 +96,10 @@ class MeshNearest {
     TrianglePoint at;
   };
   Hit Nearest(const std::array<double, 3>& p) const;
+  // The triangle of the sample nearest to p and the point of it nearest to p: the nearest
+  // triangle's when p is within the samples' reach of the surface, a near one otherwise (one
+  // k-d tree query, for points whose colour is not seen).
+  Hit NearSample(const std::array<double, 3>& p) const;
 
  private:
   struct Index;
@@ -95,8 +109,8 @@ class MeshNearest {
 // The colour of a mesh at a surface point: its material's texture at the interpolated UV, or Kd.
 std::array<double, 3> MeshColor(const TexturedMesh& mesh, std::int32_t face,
                                 const std::array<double, 3>& bary);
-// Bilinear texture sample at (u, v), wrapping (u right, v up).
-std::array<double, 3> SampleTexture(const MeshTexture& t, double u, double v);
+// Bilinear texture sample at (u, v), wrapping (u right, v up), or clamped to [0, 1].
+std::array<double, 3> SampleTexture(const MeshTexture& t, double u, double v, bool clamp = false);
 
 // The offset that places the mesh on the G-code object's box (see above), `offset` when given.
 // Throws Error when the sizes do not match, naming both.

@@ -210,9 +210,6 @@ nlohmann::json Metrics(const PaintRun& run, const std::vector<PaintScore>& score
                 {"one_extruder", UsesSeveralTools(run.path)},
                 {"tool_changes_removed", stats.tool_changes},
                 {"temperature_lines_rewritten", stats.tool_lines}};
-  nlohmann::json warnings = nlohmann::json::array();
-  for (const std::string& w : run.frames.warnings) warnings.push_back(w);
-  j["warnings"] = warnings;
   nlohmann::json base = nlohmann::json::array();
   for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
   j["baselines"] = base;
@@ -283,6 +280,11 @@ PaintResult PaintFrames(const PaintRun& run, const GamutMap& gamut,
   r.metrics =
       Metrics(run, scores, steps, settings, nozzle, step_nozzle, stats, material_names, layers);
   r.warnings = run.frames.warnings;
+  for (std::size_t f = 0; f < run.sources.size(); ++f)
+    if (std::find(run.sources.begin(), run.sources.begin() + static_cast<long>(f),
+                  run.sources[f]) == run.sources.begin() + static_cast<long>(f))
+      for (const std::string& w : run.sources[f]->Warnings()) r.warnings.push_back(w);
+  r.metrics["warnings"] = r.warnings;
   r.metrics["seconds"] = SecondsSince(started);
   return r;
 }

@@ -57,7 +57,7 @@ struct PaintResult {
   Image preview;
   nlohmann::json metrics;
   std::string plot_svg;
-  std::vector<std::string> warnings;  // one line each (the frames' fallbacks)
+  std::vector<std::string> warnings;  // one line each (the frames' fallbacks, the sources')
 };
 
 // The colour of each object of a plate: its frame (frames.h) and the source placed on it.

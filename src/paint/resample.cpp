@@ -10,6 +10,10 @@
 
 namespace fusedep {
 
+namespace {
+constexpr std::size_t kColorBlock = 1 << 14;  // pieces whose colours are looked up together
+}  // namespace
+
 std::vector<double> CumulativeVolume(const Toolpath& path, double filament_area) {
   std::vector<double> c(path.moves.size() + 1, 0.0);
   for (std::size_t k = 0; k < path.moves.size(); ++k)
@@ -75,6 +79,41 @@ PaintSteps Resample(const Toolpath& path, double filament_area, double step_volu
   s.layer.assign(t_count, -1);
   std::vector<double> volume(t_count, 0.0), color_weight(t_count, 0.0), best(t_count, -1.0);
   std::vector<double> rgb(t_count * 3, 0.0);
+  // Pieces are gathered in blocks whose colours are looked up in parallel (a mesh's lookups are
+  // the costly part), then added to their steps in file order, so that the result does not
+  // depend on the number of threads.
+  struct Piece {
+    std::size_t step, move;
+    double v0, v1, w;
+    std::array<double, 3> mid, color;
+  };
+  std::vector<Piece> block;
+  block.reserve(kColorBlock);
+  auto flush = [&] {
+    const auto n = static_cast<std::ptrdiff_t>(block.size());
+#pragma omp parallel for schedule(dynamic, 256)
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+      Piece& q = block[static_cast<std::size_t>(i)];
+      const ToolpathMove& m = path.moves[q.move];
+      const ColorSource& source =
+          *colors.sources[static_cast<std::size_t>(colors.frames->of_move[q.move])];
+      q.color = q.w > 0 ? source.AtTool(q.mid, m.tool) : source.AtHidden(q.mid, m.tool);
+    }
+    for (const Piece& q : block) {
+      const std::size_t t = q.step;
+      const double dv = q.v1 - q.v0, cw = dv * (q.w + 1e-3);
+      for (int i = 0; i < 3; ++i) rgb[t * 3 + i] += cw * q.color[i];
+      color_weight[t] += cw;
+      volume[t] += dv;
+      s.weight[t] += static_cast<float>(q.w * dv);
+      if (cw > best[t]) {
+        best[t] = cw;
+        for (int i = 0; i < 3; ++i) s.point[t * 3 + i] = static_cast<float>(q.mid[i]);
+        s.layer[t] = path.moves[q.move].layer;
+      }
+    }
+    block.clear();
+  };
   const double moves = static_cast<double>(std::max<std::size_t>(path.moves.size(), 1));
   std::size_t reported = 0;
   ForEachPiece(path, s.cumulative, step_volume,
@@ -83,24 +122,17 @@ PaintSteps Resample(const Toolpath& path, double filament_area, double step_volu
                    reported = k;
                    progress(static_cast<double>(k) / moves);
                  }
-                 const auto t = static_cast<std::size_t>(std::min(step, s.count - 1));
                  const ToolpathMove& m = path.moves[k];
-                 const double w = visibility[m.feature];
-                 const double dv = v1 - v0;
-                 const auto mid = PointAt(m, s.cumulative[k], s.cumulative[k + 1], 0.5 * (v0 + v1));
-                 const auto frame = static_cast<std::size_t>(colors.frames->of_move[k]);
-                 const auto c = colors.sources[frame]->AtTool(mid, m.tool);
-                 const double cw = dv * (w + 1e-3);
-                 for (int i = 0; i < 3; ++i) rgb[t * 3 + i] += cw * c[i];
-                 color_weight[t] += cw;
-                 volume[t] += dv;
-                 s.weight[t] += static_cast<float>(w * dv);
-                 if (cw > best[t]) {
-                   best[t] = cw;
-                   for (int i = 0; i < 3; ++i) s.point[t * 3 + i] = static_cast<float>(mid[i]);
-                   s.layer[t] = m.layer;
-                 }
+                 block.push_back({static_cast<std::size_t>(std::min(step, s.count - 1)),
+                                  k,
+                                  v0,
+                                  v1,
+                                  visibility[m.feature],
+                                  PointAt(m, s.cumulative[k], s.cumulative[k + 1], 0.5 * (v0 + v1)),
+                                  {}});
+                 if (block.size() == kColorBlock) flush();
                });
+  flush();
   for (std::size_t t = 0; t < t_count; ++t) {
     if (volume[t] > 0) s.weight[t] = static_cast<float>(s.weight[t] / volume[t]);
     for (int i = 0; i < 3; ++i)

@@ -7,8 +7,9 @@
 // volume and are in no step. Each step gets
 //   weight:  the volume-weighted mean of its pieces' visibility weights (visibility.h);
 //   colour:  the mean of the colour source at its pieces' midpoints (each piece's: the source of
-//            its move's frame, for its move's tool), weighted by piece volume x (weight + 1e-3),
-//            so a step that is partly seen takes the colour of its seen part;
+//            its move's frame, for its move's tool; ColorSource::AtHidden for a piece of weight
+//            0), weighted by piece volume x (weight + 1e-3), so a step that is partly seen takes
+//            the colour of its seen part;
 //   point:   the midpoint of its largest-weight piece (for previews and per-layer plots);
 //   layer:   that piece's layer.
 // Equal volume is the choice because the chamber mixes by volume: eq. 2 then has one xi and n

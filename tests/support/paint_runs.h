@@ -7,6 +7,8 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -14,6 +16,7 @@
 #include "support/painted_gcode.h"
 #include "support/run_cli.h"
 #include "support/slices.h"
+#include "support/temp_dir.h"
 #include "util/files.h"
 
 namespace fusedep::testing {
@@ -48,6 +51,7 @@ inline std::string Env() {
 struct Painted {
   nlohmann::json metrics;
   testing::RunProgram program;
+  std::string output;  // what fusedep printed
 };
 
 // `fusedep paint GCODE --color ... -o OUT --planner naive` with the small test nozzle; checks the
@@ -59,6 +63,7 @@ inline Painted PaintNaive(const fs::path& gcode, const std::string& colors, cons
                                      Env());
   EXPECT_EQ(r.status, 0) << r.output;
   Painted p;
+  p.output = r.output;
   if (r.status != 0) return p;
   p.metrics = nlohmann::json::parse(ReadFile(out / "metrics.json"));
   p.program = testing::RunGcode(ReadFile(out / "painted.gcode"), 5);
@@ -88,5 +93,29 @@ inline void ExpectSameWallMixes(const Painted& p, const Painted& plain, bool sam
   EXPECT_GT(c.matched, 300);
   EXPECT_LT(c.differing, c.matched / 50) << c.differing << " of " << c.matched;
 }
+
+// A suite whose tests compare paints of one object with its plain slice, sliced and painted once
+// for the suite (Start), with red and blue bands projected from the front (Source).
+class PlainPaintSuite : public ::testing::Test {
+ protected:
+  // `why` empty: makes the folder and the bands, slices with `slice(gcode)`, paints the slice.
+  static void Start(const std::string& why, const std::function<void(const fs::path&)>& slice) {
+    if (!why.empty()) return;
+    dir_ = std::make_unique<TempDir>();
+    Bands(*dir_ / "bands.png", kRed, kBlue);
+    slice(*dir_ / "plain.gcode");
+    plain_ =
+        std::make_unique<Painted>(PaintNaive(*dir_ / "plain.gcode", Source(), *dir_ / "plain"));
+  }
+  static void TearDownTestSuite() {
+    plain_.reset();
+    dir_.reset();
+  }
+  static std::string Source() {
+    return "--color " + Quote("image:" + (*dir_ / "bands.png").string() + ":-y");
+  }
+  static inline std::unique_ptr<TempDir> dir_;
+  static inline std::unique_ptr<Painted> plain_;
+};
 
 }  // namespace fusedep::testing
