@@ -28,7 +28,7 @@ constexpr const char* kStartWithoutPrime =
 class CliPaintCura : public testing::PlainPaintSuite {
  protected:
   static void SetUpTestSuite() {
-    Start(testing::CuraMissing(), [](const fs::path& gcode) {
+    Start([](const fs::path& gcode) {
       testing::SliceCura({{PaintData("data/models/mushroom.stl"), 0, {}}}, {kStartWithoutPrime},
                          gcode);
     });
@@ -48,22 +48,22 @@ class CliPaintCura : public testing::PlainPaintSuite {
 TEST_F(CliPaintCura, TheStockPrimeLeavesTheObjectsMixesUnchanged) {
   const Painted p = SliceAndPaint("prime", {});
   ASSERT_NE(ReadFile(*dir_ / "prime.gcode").find("\nG1 F200 E3\n"), std::string::npos);
-  testing::ExpectSameWallMixes(p, *plain_);
+  testing::ExpectSameWallMixes(p, Plain());
 }
 
 TEST_F(CliPaintCura, RelativeExtrusionWithTheStockPrimeReadsBack) {
   // Cura primes under M82 in its start code and switches to M83 after it.
   const Painted p = SliceAndPaint("relative", {"relative_extrusion=true"});
   ASSERT_NE(ReadFile(*dir_ / "relative.gcode").find("M83"), std::string::npos);
-  testing::ExpectSameWallMixes(p, *plain_);
+  testing::ExpectSameWallMixes(p, Plain());
 }
 
 TEST_F(CliPaintCura, SupportsAndARaftLeaveTheObjectsMixesUnchanged) {
-  testing::ExpectSameWallMixes(SliceAndPaint("supports", {"support_enable=true"}), *plain_);
+  testing::ExpectSameWallMixes(SliceAndPaint("supports", {"support_enable=true"}), Plain());
   // On a raft Cura prints the first layer higher than the next (its air gap and z overlap), so
   // the object is a little taller above the raft than on the bed.
   const Painted raft = SliceAndPaint("raft", {"adhesion_type=raft"});
-  testing::ExpectSameWallMixes(raft, *plain_, false);
+  testing::ExpectSameWallMixes(raft, Plain(), false);
   EXPECT_GT(raft.metrics["frames"][0]["floor"].get<double>(), 0.3);
 }
 

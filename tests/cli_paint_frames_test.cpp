@@ -34,7 +34,7 @@ using testing::Quote;
 class CliPaintFrames : public testing::PlainPaintSuite {
  protected:
   static void SetUpTestSuite() {
-    Start(testing::HavePrusaSlicer() ? "" : "no prusa-slicer", [](const fs::path& gcode) {
+    Start([](const fs::path& gcode) {
       testing::SliceWith(PaintData("data/models/mushroom.stl"), "", gcode);
     });
   }
@@ -46,7 +46,7 @@ class CliPaintFrames : public testing::PlainPaintSuite {
   void ExpectSameAsPlain(const std::string& name, const std::string& extra) {
     const fs::path gcode = *dir_ / (name + ".gcode");
     testing::SliceWith(PaintData("data/models/mushroom.stl"), extra, gcode);
-    testing::ExpectSameWallMixes(PaintNaive(gcode, Source(), *dir_ / name), *plain_);
+    testing::ExpectSameWallMixes(PaintNaive(gcode, Source(), *dir_ / name), Plain());
   }
 };
 

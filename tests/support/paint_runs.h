@@ -94,28 +94,37 @@ inline void ExpectSameWallMixes(const Painted& p, const Painted& plain, bool sam
   EXPECT_LT(c.differing, c.matched / 50) << c.differing << " of " << c.matched;
 }
 
-// A suite whose tests compare paints of one object with its plain slice, sliced and painted once
-// for the suite (Start), with red and blue bands projected from the front (Source).
+// A suite whose tests compare paints of one object with its plain slice, sliced and painted for
+// the suite when a test first asks for it (Plain: a test that does not need it costs nothing),
+// with red and blue bands projected from the front (Source).
 class PlainPaintSuite : public ::testing::Test {
  protected:
-  // `why` empty: makes the folder and the bands, slices with `slice(gcode)`, paints the slice.
-  static void Start(const std::string& why, const std::function<void(const fs::path&)>& slice) {
-    if (!why.empty()) return;
+  // Makes the suite's folder and the bands; `slice(gcode)` slices the plain object.
+  static void Start(std::function<void(const fs::path&)> slice) {
     dir_ = std::make_unique<TempDir>();
     Bands(*dir_ / "bands.png", kRed, kBlue);
-    slice(*dir_ / "plain.gcode");
-    plain_ =
-        std::make_unique<Painted>(PaintNaive(*dir_ / "plain.gcode", Source(), *dir_ / "plain"));
+    slice_ = std::move(slice);
   }
   static void TearDownTestSuite() {
     plain_.reset();
     dir_.reset();
   }
+  static const Painted& Plain() {
+    if (!plain_) {
+      slice_(*dir_ / "plain.gcode");
+      plain_ =
+          std::make_unique<Painted>(PaintNaive(*dir_ / "plain.gcode", Source(), *dir_ / "plain"));
+    }
+    return *plain_;
+  }
   static std::string Source() {
     return "--color " + Quote("image:" + (*dir_ / "bands.png").string() + ":-y");
   }
   static inline std::unique_ptr<TempDir> dir_;
+
+ private:
   static inline std::unique_ptr<Painted> plain_;
+  static inline std::function<void(const fs::path&)> slice_;
 };
 
 }  // namespace fusedep::testing
