@@ -78,6 +78,7 @@ void ProgressBar::Draw(bool final_draw) {
 }
 
 void StageBars::operator()(const std::string& stage, double fraction) {
+  if (!draw_) return;
   if (stage != stage_) {
     bar_.reset();
     stage_ = stage;

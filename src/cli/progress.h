@@ -33,13 +33,15 @@ class ProgressBar {
 // The bars of paint's and score's long stages (reading, resampling, planning, writing), one at a
 // time: called with (stage, fraction). Reading gets a bar only when it reports before the end
 // (files of more than 64 k lines), so that an error in a later check stays the only line of a
-// short run.
+// short run. With `draw` false (a slicer's post-processing run) it draws nothing.
 class StageBars {
  public:
+  explicit StageBars(bool draw = true) : draw_(draw) {}
   void operator()(const std::string& stage, double fraction);
   void Finish() { bar_.reset(); }
 
  private:
+  bool draw_ = true;
   std::unique_ptr<ProgressBar> bar_;
   std::string stage_;
 };

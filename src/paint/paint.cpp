@@ -13,6 +13,7 @@
 #include "fusedep/version.h"
 #include "image/image.h"
 #include "paint/preview.h"
+#include "paint/slicer_markers.h"
 #include "print/nozzle.h"
 #include "util/clock.h"
 #include "util/error.h"
@@ -64,7 +65,8 @@ nlohmann::json PurgeJson(const StartPurge& p, bool enabled) {
 }
 
 std::string Header(const std::vector<std::string>& names, const VolumeNozzle& nozzle,
-                   const NozzleParams& step, const PaintSettings& s, std::int64_t steps) {
+                   const NozzleParams& step, const PaintSettings& s, std::int64_t steps,
+                   std::uint32_t several_tools) {
   std::string h =
       fmt::format("; painted by fusedep {} (fusedep paint), planner {}\n", kVersion, s.planner);
   for (std::size_t i = 0; i < names.size(); ++i)
@@ -73,6 +75,14 @@ std::string Header(const std::vector<std::string>& names, const VolumeNozzle& no
       "; nozzle: mixing volume {} mm^3, dead volume {} mm^3; {} steps of {:.5g} mm^3 (xi {:.5g}, "
       "delay {} steps)\n",
       nozzle.mixing_volume, nozzle.dead_volume, steps, s.step_volume, step.xi, step.delay);
+  if (several_tools) {
+    std::string tools;
+    for (int t = 0; t < 32; ++t)
+      if (several_tools >> t & 1u) tools += fmt::format("{}T{}", tools.empty() ? "" : " ", t);
+    h += fmt::format(
+        "; one extruder prints the tools {}: tool changes and their temperatures rewritten\n",
+        tools);
+  }
   h += fmt::format("; mixes merged under tolerance {}, {} decimals; mix commands via {}\n",
                    s.merge_tolerance, s.dialect.decimals,
                    s.dialect.flavor == GcodeFlavor::kRrf
@@ -188,19 +198,86 @@ PaintScore ScorePlan(const Job& job, const PaintSteps& steps, Mixtures commands,
   return s;
 }
 
-PaintResult Paint(const Toolpath& original, const ColorSource& source, const GamutMap& gamut,
-                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
-                  const PaintSettings& settings_in, const PaintProgressFn& progress) {
+namespace {
+
+nlohmann::json BoxJson(const Box& b) {
+  return {
+      {"lo", {b.lo[0], b.lo[1], b.lo[2]}}, {"hi", {b.hi[0], b.hi[1], b.hi[2]}}, {"floor", b.floor}};
+}
+
+// What the frames were and where each one's colour came from.
+nlohmann::json FramesJson(const ObjectFrames& frames, const std::vector<std::string>& specs) {
+  nlohmann::json out = nlohmann::json::array();
+  for (std::size_t f = 0; f < frames.frames.size(); ++f) {
+    nlohmann::json j = BoxJson(frames.frames[f].box);
+    j["name"] = frames.frames[f].name;
+    j["color"] = f < specs.size() ? specs[f] : std::string();
+    j["moves"] = frames.frames[f].moves;
+    out.push_back(j);
+  }
+  return out;
+}
+
+struct PaintRun {
+  const Toolpath& path;
+  const ObjectFrames& frames;
+  const std::vector<const ColorSource*>& sources;
+  const std::vector<std::string>& specs;
+};
+
+nlohmann::json Metrics(const PaintRun& run, const std::vector<PaintScore>& scores,
+                       const PaintSteps& steps, const VolumeNozzle& nozzle,
+                       const NozzleParams& step_nozzle, const PaintWriteStats& stats,
+                       const std::vector<std::string>& material_names, int layers) {
+  nlohmann::json j = ScoreJson(scores[0]);
+  AddStepFields(j, steps, nozzle, step_nozzle);
+  j["moves"] = run.path.moves.size();
+  j["moves_split"] = stats.moves_split;
+  j["moves_added"] = stats.moves_added;
+  j["mix_changes"] = stats.mix_changes;
+  nlohmann::json filament = nlohmann::json::object();
+  for (std::size_t i = 0; i < material_names.size(); ++i)
+    filament[material_names[i]] = stats.filament_mm[i];
+  j["filament_mm"] = filament;
+  j["print_seconds"] = PrintSeconds(run.path);
+  j["layers"] = layers;
+  j["frames"] = FramesJson(run.frames, run.specs);
+  j["tools"] = {{"used", run.path.ToolsUsed()},
+                {"one_extruder", UsesSeveralTools(run.path)},
+                {"tool_changes_removed", stats.tool_changes},
+                {"temperature_lines_rewritten", stats.tool_lines}};
+  nlohmann::json base = nlohmann::json::array();
+  for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
+  j["baselines"] = base;
+  return j;
+}
+
+PaintResult PaintFrames(const PaintRun& given, const GamutMap& gamut,
+                        const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                        const PaintSettings& settings_in, const PaintProgressFn& progress) {
   const auto started = Clock::now();
+  // The planned start: where a purge line is added the rest runs on the file with it. The purge
+  // is skirt, not the object's extrusion, so the frames of the file with it have the same boxes;
+  // only their moves are renumbered.
   StartPurgeOptions purge_options = settings_in.start_purge;
   purge_options.filament_diameter = settings_in.filament_diameter;
-  const StartPurge purge = PlanStartPurge(original, settings_in.visibility, nozzle, purge_options);
+  const StartPurge purge =
+      PlanStartPurge(given.path, settings_in.visibility, nozzle, purge_options);
   Toolpath purged;
-  if (purge.before_line >= 0) purged = ReadToolpath(WithStartPurge(original, purge));
-  const Toolpath& path = purge.before_line >= 0 ? purged : original;
+  ObjectFrames purged_frames;
+  if (purge.before_line >= 0) {
+    purged = ReadToolpath(WithStartPurge(given.path, purge));
+    purged_frames = FindObjectFrames(purged);
+    if (purged_frames.frames.size() != given.frames.frames.size())
+      throw Error("paint: internal error: the start purge changed the object frames");
+  }
+  const bool with_purge = purge.before_line >= 0;
+  const PaintRun run{with_purge ? purged : given.path, with_purge ? purged_frames : given.frames,
+                     given.sources, given.specs};
   auto report = [&](const std::string& stage, double f) {
     if (progress) progress(stage, f);
   };
+  const Toolpath& path = run.path;
   PaintSettings settings = settings_in;
   const KubelkaMunk& km = gamut.km();
   if (static_cast<int>(material_names.size()) != km.materials())
@@ -212,8 +289,9 @@ PaintResult Paint(const Toolpath& original, const ColorSource& source, const Gam
   const double area =
       0.25 * std::numbers::pi * settings.filament_diameter * settings.filament_diameter;
   report("resample", 0);
-  PaintSteps steps = Resample(path, area, settings.step_volume, settings.visibility, source,
-                              [&](double f) { report("resample", f); });
+  PaintSteps steps =
+      Resample(path, area, settings.step_volume, settings.visibility,
+               MoveColors{&run.frames, run.sources}, [&](double f) { report("resample", f); });
   report("gamut", 0);
   GamutMapped mapped = MapStepTargets(steps, gamut, settings.threads);
   std::vector<float> target_srgb = mapped.srgb;
@@ -241,42 +319,71 @@ PaintResult Paint(const Toolpath& original, const ColorSource& source, const Gam
   wo.dialect = settings.dialect;
   wo.merge_tolerance = settings.merge_tolerance;
   wo.material_names = material_names;
-  wo.header = Header(material_names, nozzle, step_nozzle, settings, steps.count);
+  wo.one_extruder = UsesSeveralTools(path);
+  wo.header = Header(material_names, nozzle, step_nozzle, settings, steps.count,
+                     wo.one_extruder ? path.ToolsUsed() : 0);
   PaintWriteStats stats;
   r.gcode = WritePaintedGcode(path, steps.cumulative, settings.step_volume, scores[0].commands, wo,
                               &stats, [&](double f) { report("write", f); });
   report("preview", 0);
-  const auto view = source.View();
-  r.preview = RenderPreview(path, steps, {view, kObliqueView},
-                            {&target_srgb, &scores[0].deposit_srgb}, settings.preview_px);
+  const auto view = run.sources.front()->View();
+  r.preview =
+      RenderPreview(path, steps, {view, kObliqueView}, {&target_srgb, &scores[0].deposit_srgb},
+                    settings.preview_px, &run.frames);
   r.plot_svg = LayerPlotSvg(scores);
-
-  nlohmann::json& j = r.metrics;
-  j = ScoreJson(scores[0]);
-  AddStepFields(j, steps, nozzle, step_nozzle);
-  j["moves"] = path.moves.size();
-  j["moves_split"] = stats.moves_split;
-  j["moves_added"] = stats.moves_added;
-  j["mix_changes"] = stats.mix_changes;
-  nlohmann::json filament = nlohmann::json::object();
-  for (std::size_t i = 0; i < material_names.size(); ++i)
-    filament[material_names[i]] = stats.filament_mm[i];
-  j["filament_mm"] = filament;
-  j["print_seconds"] = PrintSeconds(path);
-  j["layers"] = layers;
+  r.metrics = Metrics(run, scores, steps, nozzle, step_nozzle, stats, material_names, layers);
   // What the written file feeds: each step's run mix (merged, rounded); `fusedep score` of
   // painted.gcode reproduces these figures (docs/score.md).
   const PaintScore written = ScorePlan(
       job, steps,
       WrittenMixes(scores[0].commands, settings.merge_tolerance, settings.dialect.decimals),
       settings.planner, layers);
-  j["written"] = VisibleErrorJson(written);
-  j["start_purge"] = PurgeJson(purge, purge_options.enabled);
-  nlohmann::json base = nlohmann::json::array();
-  for (std::size_t k = 1; k < scores.size(); ++k) base.push_back(ScoreJson(scores[k]));
-  j["baselines"] = base;
-  j["seconds"] = SecondsSince(started);
+  r.metrics["written"] = VisibleErrorJson(written);
+  r.metrics["start_purge"] = PurgeJson(purge, purge_options.enabled);
+  r.warnings = run.frames.warnings;
+  for (std::size_t f = 0; f < run.sources.size(); ++f)
+    if (std::find(run.sources.begin(), run.sources.begin() + static_cast<long>(f),
+                  run.sources[f]) == run.sources.begin() + static_cast<long>(f))
+      for (const std::string& w : run.sources[f]->Warnings()) r.warnings.push_back(w);
+  r.metrics["warnings"] = r.warnings;
+  r.metrics["seconds"] = SecondsSince(started);
   return r;
+}
+
+}  // namespace
+
+bool UsesSeveralTools(const Toolpath& path) {
+  const std::uint32_t used = path.ToolsUsed();
+  return (used & (used - 1)) != 0;
+}
+
+PaintColors MakePaintColors(const Toolpath& path, const std::vector<std::string>& color_entries) {
+  PaintColors c;
+  c.frames = FindObjectFrames(path);
+  c.specs = FrameColorSpecs(c.frames, color_entries);
+  ToolContext tools{ToolColorsOf(path.text), path.ToolsUsed()};
+  for (std::size_t f = 0; f < c.frames.frames.size(); ++f)
+    c.sources.push_back(MakeColorSource(c.specs[f], c.frames.frames[f].box, tools));
+  return c;
+}
+
+PaintResult Paint(const Toolpath& path, const PaintColors& colors, const GamutMap& gamut,
+                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                  const PaintSettings& settings, const PaintProgressFn& progress) {
+  std::vector<const ColorSource*> sources;
+  for (const auto& s : colors.sources) sources.push_back(s.get());
+  return PaintFrames({path, colors.frames, sources, colors.specs}, gamut, material_names, nozzle,
+                     settings, progress);
+}
+
+PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMap& gamut,
+                  const std::vector<std::string>& material_names, const VolumeNozzle& nozzle,
+                  const PaintSettings& settings, const PaintProgressFn& progress) {
+  const ObjectFrames frames = FindObjectFrames(path);
+  const std::vector<const ColorSource*> sources(frames.frames.size(), &source);
+  const std::vector<std::string> specs;
+  return PaintFrames({path, frames, sources, specs}, gamut, material_names, nozzle, settings,
+                     progress);
 }
 
 std::string LayerPlotSvg(const std::vector<PaintScore>& scores) {

@@ -1,6 +1,7 @@
 // Reads slicer and painted G-code back the way a mixing printer runs it, independently of
-// src/paint: positions (G90/G91), E (M82/M83, G92), and the mix in force from Marlin's M165,
-// M163/M164 and G1 A..I or RRF's M567; and slices meshes with PrusaSlicer when it is installed.
+// src/paint: positions (G90/G91), E (M82/M83, G92, a retraction per tool T<n>), and the mix in
+// force from Marlin's M165, M163/M164 and G1 A..I or RRF's M567; and slices meshes with
+// PrusaSlicer when it is installed.
 #pragma once
 #include <gtest/gtest.h>
 
@@ -25,6 +26,7 @@ struct RunMove {
   double e = 0;             // E delta, mm
   double deposit = 0;       // what leaves the nozzle beyond a pending retraction
   std::vector<double> mix;  // in force for this move (normalised); empty before the first
+  std::string type;         // the last ";TYPE:" marker's name before it (PrusaSlicer, Cura)
 };
 
 struct RunProgram {
@@ -46,7 +48,8 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
   p.lines = SplitLines(text);
   double pos[4] = {0, 0, 0, 0};
   bool rel_xyz = false, rel_e = false;
-  double retracted = 0;
+  std::map<int, double> retracted;  // per tool: each has its own filament (T<n> selects one)
+  int tool = 0;
   std::vector<double> mix, collector(n, 0.0);
   auto normalised = [](std::vector<double> v) {
     double s = 0;
@@ -54,8 +57,13 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
     for (double& x : v) x /= s;
     return v;
   };
+  std::string type;
   for (std::size_t i = 0; i < p.lines.size(); ++i) {
+    if (p.lines[i].rfind(";TYPE:", 0) == 0) type = p.lines[i].substr(6);
     const GcodeCommand c = ParseGcodeLine(p.lines[i]);
+    if (c.code.size() > 1 && c.code[0] == 'T' &&
+        c.code.find_first_not_of("0123456789", 1) == std::string::npos)
+      tool = std::stoi(c.code.substr(1));
     if (c.code == "G90") rel_xyz = false;
     if (c.code == "G91") rel_xyz = true;
     if (c.code == "M82") rel_e = false;
@@ -99,14 +107,15 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
       m.e = rel_e ? c.Num('E') : c.Num('E') - pos[3];
       pos[3] = rel_e ? pos[3] + m.e : c.Num('E');
     }
-    if (m.e < 0) retracted -= m.e;
+    if (m.e < 0) retracted[tool] -= m.e;
     if (m.e > 0) {
-      const double repaid = std::min(retracted, m.e);
-      retracted -= repaid;
+      const double repaid = std::min(retracted[tool], m.e);
+      retracted[tool] -= repaid;
       m.deposit = m.e - repaid;
     }
     m.x1 = pos[0], m.y1 = pos[1], m.z1 = pos[2];
     m.mix = mix;
+    m.type = type;
     p.moves.push_back(m);
   }
   return p;
@@ -114,9 +123,39 @@ inline RunProgram RunGcode(const std::string& text, std::size_t n) {
 
 inline bool IsInserted(const std::string& line) {
   for (const char* p : {"M165", "M163", "M164", "M567", "; painted by", "; mix channel",
-                        "; nozzle:", "; mixes merged"})
+                        "; nozzle:", "; mixes merged", "; one extruder prints"})
     if (line.rfind(p, 0) == 0) return true;
-  return false;
+  // A move that gives the one extruder the retraction of the incoming tool (paint_writer.h).
+  const std::string balance = " ; fusedep paint: tool change balance";
+  return line.size() > balance.size() &&
+         line.compare(line.size() - balance.size(), balance.size(), balance) == 0;
+}
+
+// Moves `i` past the lines paint inserts: mix commands and its header (IsInserted), and the
+// start purge's block (start_purge.h: from "; fusedep start purge:" to "; fusedep start purge
+// end"), which lays filament of its own before the slicer's first layer.
+inline void SkipInserted(const std::vector<std::string>& lines, std::size_t& i) {
+  while (i < lines.size()) {
+    if (IsInserted(lines[i])) {
+      ++i;
+    } else if (lines[i].rfind("; fusedep start purge:", 0) == 0) {
+      while (i < lines.size() && lines[i] != "; fusedep start purge end") ++i;
+      if (i < lines.size()) ++i;
+    } else {
+      return;
+    }
+  }
+}
+
+// Whether painted line `p` is original line `o` as a painted file for one extruder may rewrite it
+// (paint_writer.h): unchanged, removed (a tool change, or a temperature for another tool: the
+// line commented out), or a temperature for the tool in use without its T word.
+inline bool SameOrToolRewritten(const std::string& p, const std::string& o) {
+  if (p == o || p == "; fusedep paint, one extruder: removed " + o) return true;
+  const GcodeCommand c = ParseGcodeLine(o);
+  if ((c.code != "M104" && c.code != "M109") || !c.Has('T')) return false;
+  const auto t = o.find(" T" + c.Text('T'));
+  return t != std::string::npos && p == o.substr(0, t) + o.substr(t + 2 + c.Text('T').size());
 }
 
 // The line without its E word and mix factors (what a split keeps from the original line).
@@ -129,7 +168,35 @@ inline std::string Skeleton(const std::string& line) {
   return out + (line.find(';') == std::string::npos ? "" : line.substr(line.find(';')));
 }
 
-// What CheckCorrespondence found: original moves split, and pieces added.
+// The pieces the writer added inside the start purge's block (its rows split where the mix
+// changes): an extruding move that continues the one before it in the same direction. The purge's
+// own rows and connectors turn at every move, so each continuation is a split.
+inline int PurgePiecesAdded(const RunProgram& painted) {
+  int added = 0;
+  bool in_purge = false;
+  const RunMove* last = nullptr;
+  std::map<int, const RunMove*> by_line;
+  for (const RunMove& m : painted.moves) by_line[m.line] = &m;
+  for (std::size_t i = 0; i < painted.lines.size(); ++i) {
+    const std::string& l = painted.lines[i];
+    if (l.rfind("; fusedep start purge:", 0) == 0) in_purge = true;
+    if (l == "; fusedep start purge end") in_purge = false, last = nullptr;
+    const auto m = by_line.find(static_cast<int>(i));
+    if (!in_purge || m == by_line.end() || m->second->deposit <= 0) continue;
+    const RunMove& p = *m->second;
+    if (last) {
+      const double ax = last->x1 - last->x0, ay = last->y1 - last->y0;
+      const double bx = p.x1 - p.x0, by = p.y1 - p.y0;
+      const double na = std::hypot(ax, ay), nb = std::hypot(bx, by);
+      if (na > 0 && nb > 0 && std::abs(ax * by - ay * bx) < 1e-6 * na * nb && ax * bx + ay * by > 0)
+        ++added;
+    }
+    last = &p;
+  }
+  return added;
+}
+
+// What CheckCorrespondence found: original moves split, and pieces added (the start purge's too).
 struct Correspondence {
   int split_moves = 0, pieces = 0;
 };
@@ -144,14 +211,17 @@ inline Correspondence CheckCorrespondence(const RunProgram& orig, const RunProgr
   for (const RunMove& m : orig.moves) orig_move[m.line] = &m;
   for (const RunMove& m : painted.moves) painted_move[m.line] = &m;
   Correspondence c;
+  c.pieces = PurgePiecesAdded(painted);
   std::size_t pi = 0;
   for (std::size_t li = 0; li < orig.lines.size(); ++li) {
-    while (pi < painted.lines.size() && IsInserted(painted.lines[pi])) ++pi;
+    SkipInserted(painted.lines, pi);
     EXPECT_LT(pi, painted.lines.size());
     if (pi >= painted.lines.size()) return c;
     const auto om = orig_move.find(static_cast<int>(li));
     if (om == orig_move.end() || om->second->deposit <= 0) {
-      EXPECT_EQ(painted.lines[pi], orig.lines[li]) << "original line " << li + 1;
+      EXPECT_TRUE(SameOrToolRewritten(painted.lines[pi], orig.lines[li]))
+          << "original line " << li + 1 << ": " << orig.lines[li] << " painted "
+          << painted.lines[pi];
       ++pi;
       continue;
     }
@@ -160,7 +230,7 @@ inline Correspondence CheckCorrespondence(const RunProgram& orig, const RunProgr
     double e = 0, last_f = 0;
     int pieces = 0;
     while (true) {
-      while (pi < painted.lines.size() && IsInserted(painted.lines[pi])) ++pi;
+      SkipInserted(painted.lines, pi);
       const auto pm = painted_move.find(static_cast<int>(pi));
       EXPECT_NE(pm, painted_move.end()) << "original line " << li + 1;
       if (pm == painted_move.end()) return c;
@@ -183,7 +253,7 @@ inline Correspondence CheckCorrespondence(const RunProgram& orig, const RunProgr
     if (pieces > 1) ++c.split_moves;
     c.pieces += pieces - 1;
   }
-  while (pi < painted.lines.size() && IsInserted(painted.lines[pi])) ++pi;
+  SkipInserted(painted.lines, pi);
   EXPECT_EQ(pi, painted.lines.size());
   return c;
 }
