@@ -20,23 +20,37 @@ constexpr double kLidReflectance = 0.18;  // a mid-grey scanner lid (linear)
 constexpr int kSupersample = 2;
 
 // Walks every stroke in print order in pieces that never cross a step boundary, calling
-// visit(stroke, from, to, step) with the piece's end points and the step it belongs to.
+// visit(stroke, from, to, step) with the piece's end points and the step it belongs to. The step
+// index is counted, not recomputed from the running length: at a running length of metres a
+// boundary recomputed by floor() can fall a rounding error behind the walk, which then produced
+// pieces of negative length and never ended. Each pass of the inner loop either ends the segment
+// or moves to the next step, so the walk ends after at most segments + steps pieces.
 template <class Visit>
 void WalkSteps(const PlateLayout& layout, double step, Visit visit) {
-  double x = 0;  // mm of bead extruded before the current point
+  double x = 0;           // mm of bead extruded before the current point
+  std::int64_t k = 0;     // the step the current point lies in
   for (const PlateStroke& s : layout.strokes)
     for (std::size_t i = 1; i < s.path.size(); ++i) {
       const PlatePoint a = s.path[i - 1], b = s.path[i];
       const double d = std::hypot(b.x - a.x, b.y - a.y);
+      if (!(d > 0)) continue;
       double done = 0;
-      while (done < d - 1e-12) {
-        const auto k = static_cast<std::int64_t>(std::floor((x + 1e-12) / step));
-        const double piece = std::min(d - done, (k + 1) * step - x);
-        const double f0 = done / d, f1 = (done + piece) / d;
-        visit(s, PlatePoint{a.x + f0 * (b.x - a.x), a.y + f0 * (b.y - a.y)},
-              PlatePoint{a.x + f1 * (b.x - a.x), a.y + f1 * (b.y - a.y)}, k);
+      while (done < d) {
+        const double to_boundary = static_cast<double>(k + 1) * step - x;
+        const bool ends_step = to_boundary <= d - done;
+        const double piece = ends_step ? std::max(to_boundary, 0.0) : d - done;
+        if (piece > 0) {
+          const double f0 = done / d, f1 = std::min(1.0, (done + piece) / d);
+          visit(s, PlatePoint{a.x + f0 * (b.x - a.x), a.y + f0 * (b.y - a.y)},
+                PlatePoint{a.x + f1 * (b.x - a.x), a.y + f1 * (b.y - a.y)}, k);
+        }
         done += piece;
-        x += piece;
+        if (ends_step) {
+          ++k;
+          x = static_cast<double>(k) * step;
+        } else {
+          x += piece;
+        }
       }
     }
 }
@@ -83,15 +97,23 @@ PlateDeposit SimulatePlate(const PlateLayout& layout, const VolumeNozzle& nozzle
   const double area = layout.BeadArea();
   double total = 0;
   for (const PlateStroke& s : layout.strokes) total += s.Length();
-  constexpr double kMaxSteps = 4.0e6;  // 320 MB of commands and chamber for 5 materials
-  const double dv = StepVolume(nozzle, std::max(wanted_step, total / kMaxSteps) * area);
+  // Steps of about `wanted_step` mm, coarser on a long plate; StepVolume then rounds the volume
+  // to a whole fraction of the dead volume, which makes it at most twice finer unless the dead
+  // volume is under half the step (then the step is the dead volume itself), so the count is
+  // checked after that conversion.
+  const double coarsest = 2 * total / static_cast<double>(kMaxVolumeSteps);
+  const double dv = StepVolume(nozzle, std::max(wanted_step, coarsest) * area);
+  const std::int64_t count = CheckedStepCount(
+      total * area, dv, "the plate's simulation",
+      fmt::format("the nozzle's dead volume of {:.3g} mm^3 sets the step: a nozzle file with a "
+                  "dead volume of 0 or of at least {:.3g} mm^3 renders this plate",
+                  nozzle.dead_volume, total * area / static_cast<double>(kMaxVolumeSteps)));
   PlateDeposit d;
   d.step = dv / area;
   const int n = static_cast<int>(layout.materials.size());
-  std::int64_t steps = 0;
   // The command of a step is the material at the middle of its first piece.
   std::vector<int> command;
-  double first_at = 0;
+  command.reserve(static_cast<std::size_t>(count) + 1);
   const PlateStroke* stroke = nullptr;
   double stroke_x = 0, x = 0;
   WalkSteps(layout, d.step, [&](const PlateStroke& s, PlatePoint a, PlatePoint b, std::int64_t k) {
@@ -100,13 +122,11 @@ PlateDeposit SimulatePlate(const PlateLayout& layout, const VolumeNozzle& nozzle
       stroke_x = x;
     }
     const double len = std::hypot(b.x - a.x, b.y - a.y);
-    if (k >= steps) {
-      first_at = x - stroke_x + len / 2;
-      command.push_back(MaterialAt(s, first_at));
-      steps = k + 1;
-    }
+    while (static_cast<std::int64_t>(command.size()) <= k)
+      command.push_back(MaterialAt(s, x - stroke_x + len / 2));
     x += len;
   });
+  const auto steps = static_cast<std::int64_t>(command.size());
   Mixtures u(static_cast<std::size_t>(steps), n);
   for (std::int64_t t = 0; t < steps; ++t)
     u.row(static_cast<std::size_t>(

@@ -76,6 +76,17 @@ double StepVolume(const VolumeNozzle& nozzle, double wanted) {
   return nozzle.dead_volume / n;
 }
 
+std::int64_t CheckedStepCount(double total_volume, double step_volume, const std::string& what,
+                              const std::string& fix) {
+  const double count = std::ceil(total_volume / step_volume);
+  if (!std::isfinite(count) || !(step_volume > 0) || count > static_cast<double>(kMaxVolumeSteps))
+    throw Error(fmt::format(
+        "{}: {:.6g} mm^3 in steps of {:.3g} mm^3 would be {:.3g} steps, more than the {} that "
+        "fusedep simulates; {}",
+        what, total_volume, step_volume, count, kMaxVolumeSteps, fix));
+  return std::max<std::int64_t>(1, static_cast<std::int64_t>(count));
+}
+
 double PixelStepVolume(double pitch, double line_width, double layer_height) {
   return pitch * line_width * layer_height;
 }

@@ -35,6 +35,7 @@
 //                                                       figures); ignored
 // Any other key is an error. Volumes are at most kMaxNozzleVolume mm^3.
 #pragma once
+#include <cstdint>
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
@@ -44,6 +45,13 @@
 namespace fusedep {
 
 inline constexpr double kMaxNozzleVolume = 1.0e4;  // mm^3: far above any hotend's melt zone
+
+// The most steps of equal volume that one simulation or plan may cut a print into (paint's plan,
+// calibrate's rendered plate). It is checked after every conversion that sets the step (the
+// requested step, StepVolume's rounding to the dead volume, the filament or bead area), so no
+// option or file can make a step count, and with it the memory, unbounded: at this count paint's
+// arrays take about 1.5 GiB for five materials (README, "Limits").
+inline constexpr std::int64_t kMaxVolumeSteps = 4'000'000;
 
 struct VolumeNozzle {
   std::string name;
@@ -64,6 +72,11 @@ NozzleParams StepNozzle(const VolumeNozzle& nozzle, double step_volume);
 // The step volume nearest `wanted` (> 0) for which V_dead / dv is a whole number n >= 1
 // (dv = V_dead / n); `wanted` itself when V_dead = 0.
 double StepVolume(const VolumeNozzle& nozzle, double wanted);
+// The number of steps of `step_volume` that `total_volume` (mm^3) makes, at least 1. Throws Error
+// when it is more than kMaxVolumeSteps (or the volumes are not finite), naming `what` is cut
+// (e.g. "the plate") and the step, and ending with `fix` (what the user can change).
+std::int64_t CheckedStepCount(double total_volume, double step_volume, const std::string& what,
+                              const std::string& fix);
 // The volume of one image pixel: pitch x line_width x layer_height (mm, mm^3 out).
 double PixelStepVolume(double pitch, double line_width, double layer_height);
 // The image pipeline's nozzle for pixels of that volume (StepNozzle at PixelStepVolume).
