@@ -131,5 +131,100 @@ TEST(Files, FailedWriteIsAnErrorAndLeavesNoTemporary) {
   EXPECT_TRUE(Listing(dir.path()).empty());
 }
 
+// The temporary of an output for this process, NAME.PID.tmp.
+fs::path OurTemporary(const fs::path& path) {
+  fs::path tmp = path;
+  tmp += "." + std::to_string(::getpid()) + ".tmp";
+  return tmp;
+}
+
+// A link put at the temporary's name before the write (anyone who can write to the folder can
+// guess NAME.PID.tmp) was followed: the file it named was overwritten, and the output itself
+// became the link.
+TEST(Files, TemporariesAreCreatedWithoutFollowingALink) {
+  TempDir dir;
+  const fs::path victim = dir / "victim.txt";
+  std::ofstream(victim) << "precious";
+  fs::create_directories(dir / "out");
+  const fs::path out = dir / "out" / "metrics.json";
+  fs::create_symlink(victim, OurTemporary(out));
+  WriteFileAtomically(out, "{}");
+  EXPECT_EQ(ReadFile(victim), "precious");
+  EXPECT_FALSE(fs::is_symlink(fs::symlink_status(out)));
+  EXPECT_EQ(ReadFile(out), "{}");
+  EXPECT_EQ(Listing(dir / "out"), (std::vector<std::string>{"metrics.json"}));
+}
+
+// A link put in the temporary's place while it is written is not written through, and the
+// output is not renamed from it: the write is an error and nothing outside changes.
+TEST(Files, ATemporaryReplacedWhileWrittenIsAnError) {
+  TempDir dir;
+  const fs::path victim = dir / "victim.txt";
+  std::ofstream(victim) << "precious";
+  const fs::path out = dir / "metrics.json";
+  const std::string e = ErrorOf([&] {
+    WriteAtomically(out, [&](const fs::path& tmp) {
+      fs::remove(OurTemporary(out));
+      fs::create_symlink(victim, OurTemporary(out));
+      std::ofstream(tmp) << "written";
+    });
+  });
+  EXPECT_NE(e.find("replaced while fusedep wrote it"), std::string::npos) << e;
+  EXPECT_EQ(ReadFile(victim), "precious");
+  EXPECT_FALSE(fs::exists(fs::symlink_status(out)));
+  // Inside a transaction the check is at the commit.
+  OutputTransaction outputs;
+  WriteAtomically(out, [&](const fs::path& tmp) { std::ofstream(tmp) << "written"; });
+  fs::remove(OurTemporary(out));
+  fs::create_symlink(victim, OurTemporary(out));
+  EXPECT_NE(ErrorOf([&] { outputs.Commit(); }).find("replaced"), std::string::npos);
+  EXPECT_EQ(ReadFile(victim), "precious");
+  EXPECT_FALSE(fs::exists(fs::symlink_status(out)));
+}
+
+// SIGKILL leaves NAME.PID.tmp behind; the next write of NAME removes those of processes that no
+// longer exist (and no other file).
+TEST(Files, TemporariesOfDeadProcessesAreRemoved) {
+  TempDir dir;
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) ::_exit(0);
+  ASSERT_EQ(::waitpid(child, nullptr, 0), child);  // its id now names no process
+  const fs::path out = dir / "painted.gcode";
+  const std::string dead = "painted.gcode." + std::to_string(child) + ".tmp";
+  std::ofstream(dir / dead) << "27 MB of G-code";
+  std::ofstream(dir / "painted.gcode.1.tmp") << "init's: a live process";
+  std::ofstream(dir / ("other.gcode." + std::to_string(child) + ".tmp")) << "another output's";
+  std::ofstream(dir / "painted.gcode.x.tmp") << "not a process id";
+  WriteFileAtomically(out, "G1 X1\n");
+  EXPECT_EQ(
+      Listing(dir.path()),
+      (std::vector<std::string>{"other.gcode." + std::to_string(child) + ".tmp", "painted.gcode",
+                                "painted.gcode.1.tmp", "painted.gcode.x.tmp"}));
+}
+
+// An output folder that is a file was a filesystem_error (exit status 2); a file named in a file
+// must lie in that file's folder.
+TEST(Files, OutputFoldersAndNamedFilesAreCheckedWithPlainErrors) {
+  TempDir dir;
+  std::ofstream(dir / "file") << "x";
+  EXPECT_NE(ErrorOf([&] { CreateOutputFolder(dir / "file"); }).find("is not a folder"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { CreateOutputFolder(dir / "file" / "sub"); }).find("cannot create"),
+            std::string::npos);
+  CreateOutputFolder(dir / "a" / "b");
+  EXPECT_TRUE(fs::is_directory(dir / "a" / "b"));
+  const fs::path obj = dir / "m.obj";
+  EXPECT_EQ(ResolveNamedFile(obj, "lib.mtl", "mtllib"), dir / "lib.mtl");
+  EXPECT_EQ(ResolveNamedFile(obj, "tex/a.png", "map_Kd"), dir / "tex" / "a.png");
+  for (const char* bad : {"/etc/shadow", "../x.mtl", "a/../../x", ""})
+    EXPECT_NE(ErrorOf([&] { ResolveNamedFile(obj, bad, "mtllib"); }).find("inside the folder"),
+              std::string::npos)
+        << bad;
+  fs::create_symlink("/dev", dir / "dev");  // a link inside the folder leading out of it
+  EXPECT_NE(ErrorOf([&] { ResolveNamedFile(obj, "dev/zero", "mtllib"); }).find("inside"),
+            std::string::npos);
+}
+
 }  // namespace
 }  // namespace fusedep

@@ -36,5 +36,17 @@ TEST(Text, NamesAreCsvColumnsThatReadBack) {
   EXPECT_NE(NameProblem(std::string(kMaxNameBytes + 1, 'c')).find("bytes"), std::string::npos);
 }
 
+// Text from a user's file in a message: printable ASCII and UTF-8 kept, every other byte escaped,
+// cut after the limit.
+TEST(Text, PrintableEscapesWhatIsNotText) {
+  EXPECT_EQ(Printable("X1e3"), "X1e3");
+  EXPECT_EQ(Printable(std::string("a\nb\r\t\0c", 7)), "a\\nb\\r\\t\\0c");
+  EXPECT_EQ(Printable("\x1b[2J\x7f"), "\\x1b[2J\\x7f");
+  EXPECT_EQ(Printable("bl\xc3\xa5"), "bl\xc3\xa5");         // UTF-8 (å) kept
+  EXPECT_EQ(Printable("\xc3(\xff"), "\\xc3(\\xff");         // a broken sequence, a stray byte
+  EXPECT_EQ(Printable("\xed\xa0\x80"), "\\xed\\xa0\\x80");  // a surrogate is not UTF-8
+  EXPECT_EQ(Printable(std::string(50, 'z'), 40), std::string(40, 'z') + "...");
+}
+
 }  // namespace
 }  // namespace fusedep

@@ -5,6 +5,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <csignal>
@@ -110,6 +111,97 @@ std::string ReadFile(const fs::path& path, std::uint64_t max_bytes) {
   return out;
 }
 
+namespace {
+
+// The temporary of `path` for process `pid`: NAME.PID.tmp beside it.
+fs::path TemporaryName(const fs::path& path, long pid) {
+  fs::path tmp = path;
+  tmp += fmt::format(".{}.tmp", pid);
+  return tmp;
+}
+
+// The process id of a temporary of `path` (NAME.PID.tmp), or -1 when `name` is not one.
+long TemporaryPid(const std::string& name, const std::string& output) {
+  const std::string prefix = output + ".", suffix = ".tmp";
+  if (name.size() <= prefix.size() + suffix.size() || name.compare(0, prefix.size(), prefix) != 0 ||
+      name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0)
+    return -1;
+  const std::string digits = name.substr(prefix.size(), name.size() - prefix.size() - 4);
+  if (digits.size() > 10 || digits.find_first_not_of("0123456789") != std::string::npos) return -1;
+  return std::stol(digits);
+}
+
+}  // namespace
+
+void RemoveStaleTemporaries(const fs::path& path) {
+  const fs::path dir = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  const std::string output = path.filename().string();
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const long pid = TemporaryPid(it->path().filename().string(), output);
+    if (pid <= 0 || pid == static_cast<long>(::getpid())) continue;
+    if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) continue;  // alive (or unknown)
+    struct stat st {};
+    if (::lstat(it->path().c_str(), &st) == 0 && S_ISREG(st.st_mode) && st.st_uid == ::geteuid())
+      ::unlink(it->path().c_str());
+  }
+}
+
+namespace {
+
+// A temporary file created for one output: its name, the descriptor it was created with, and the
+// path through which the writer opens it. On Linux that path is /proc/self/fd/N, which opens the
+// file that was created whatever its name has become, so a link put in its place meanwhile is
+// never followed.
+struct Temporary {
+  fs::path name;
+  int fd = -1;
+  fs::path handle;
+};
+
+bool ProcFdWorks() {
+  static const bool works = ::access("/proc/self/fd", X_OK) == 0;
+  return works;
+}
+
+// Creates `tmp` exclusively (O_EXCL | O_NOFOLLOW: never an existing file, never through a link).
+// The name is this process's own, so whatever is there already is a leftover of an earlier
+// process with this id, an earlier write of the same output by this one, or someone else's: it is
+// removed (unlink does not follow links) and the name created afresh, once.
+Temporary CreateTemporary(const fs::path& tmp, const fs::path& path) {
+  constexpr int kFlags = O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC;
+  int fd = ::open(tmp.c_str(), kFlags, 0666);
+  if (fd < 0 && errno == EEXIST) {
+    ::unlink(tmp.c_str());
+    fd = ::open(tmp.c_str(), kFlags, 0666);
+  }
+  if (fd < 0)
+    throw Error(fmt::format("{}: cannot create its temporary file {}: {}", path.string(),
+                            tmp.filename().string(), std::strerror(errno)));
+  Temporary t{tmp, fd, tmp};
+  if (ProcFdWorks()) t.handle = fmt::format("/proc/self/fd/{}", fd);
+  return t;
+}
+
+// The file's identity (device and inode) from its descriptor.
+FileIdentity IdentityOf(int fd) {
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) return {};
+  return {static_cast<std::uint64_t>(st.st_dev), static_cast<std::uint64_t>(st.st_ino)};
+}
+
+}  // namespace
+
+void CheckTemporaryIsOurs(const fs::path& tmp, const FileIdentity& id, const fs::path& path) {
+  struct stat st {};
+  if (::lstat(tmp.c_str(), &st) != 0 || !S_ISREG(st.st_mode) ||
+      static_cast<std::uint64_t>(st.st_dev) != id.device ||
+      static_cast<std::uint64_t>(st.st_ino) != id.inode)
+    throw Error(fmt::format(
+        "{}: its temporary file {} was removed or replaced while fusedep wrote it; not written",
+        path.string(), tmp.filename().string()));
+}
+
 void WriteAtomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write,
                      RenameWhen when) {
   fs::path dir = path.parent_path();
@@ -118,11 +210,20 @@ void WriteAtomically(const fs::path& path, const std::function<void(const fs::pa
     fs::create_directories(dir, ec);
     if (ec) throw Error(fmt::format("{}: cannot create directory: {}", dir.string(), ec.message()));
   }
-  fs::path tmp = path;
-  tmp += fmt::format(".{}.tmp", ::getpid());
+  RemoveStaleTemporaries(path);
+  const fs::path tmp = TemporaryName(path, ::getpid());
   const int slot = RegisterTemporary(tmp);
+  FileIdentity id;
   try {
-    write(tmp);
+    Temporary t = CreateTemporary(tmp, path);
+    struct Closer {
+      int& fd;
+      ~Closer() {
+        if (fd >= 0) ::close(fd);
+      }
+    } closer{t.fd};
+    id = IdentityOf(t.fd);
+    write(t.handle);
   } catch (...) {
     RemoveQuietly(tmp);
     ReleaseTemporary(slot);
@@ -130,14 +231,56 @@ void WriteAtomically(const fs::path& path, const std::function<void(const fs::pa
   }
   OutputTransaction* transaction = g_transaction.load();
   if (transaction && when == RenameWhen::kWithTransaction) {
-    transaction->Add(tmp, path, slot);
+    transaction->Add(tmp, path, slot, id);
     return;
+  }
+  try {
+    CheckTemporaryIsOurs(tmp, id, path);
+  } catch (...) {
+    ReleaseTemporary(slot);
+    throw;
   }
   std::error_code ec;
   fs::rename(tmp, path, ec);
   if (ec) RemoveQuietly(tmp);
   ReleaseTemporary(slot);
   if (ec) throw Error(fmt::format("{}: cannot write: {}", path.string(), ec.message()));
+}
+
+void CreateOutputFolder(const fs::path& dir) {
+  std::error_code ec;
+  if (fs::is_directory(dir, ec)) return;
+  if (fs::exists(fs::symlink_status(dir, ec)))
+    throw Error(
+        fmt::format("{}: exists and is not a folder; name a folder for the outputs", dir.string()));
+  ec.clear();
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir))
+    throw Error(fmt::format("{}: cannot create the output folder: {}", dir.string(),
+                            ec ? ec.message() : std::string("not a folder")));
+}
+
+fs::path ResolveNamedFile(const fs::path& naming_file, const std::string& named,
+                          const std::string& what) {
+  const fs::path folder =
+      naming_file.parent_path().empty() ? fs::path(".") : naming_file.parent_path();
+  const fs::path rel(named);
+  bool inside = !named.empty() && rel.is_relative() && !rel.has_root_name();
+  for (const fs::path& part : rel)
+    if (part == "..") inside = false;
+  std::error_code ec;
+  if (inside) {  // no link may lead out of the folder either
+    const fs::path base = fs::weakly_canonical(folder, ec);
+    const fs::path full = ec ? fs::path() : fs::weakly_canonical(folder / rel, ec);
+    const auto mismatch = std::mismatch(base.begin(), base.end(), full.begin(), full.end());
+    inside = !ec && mismatch.first == base.end();
+  }
+  if (!inside)
+    throw Error(fmt::format(
+        "{}: {} '{}' is not a file inside the folder of {} ({}): a file named in another file "
+        "must lie in that file's folder, without '..', an absolute path or a link leading out",
+        naming_file.string(), what, named, naming_file.filename().string(), folder.string()));
+  return folder / rel;
 }
 
 namespace {
@@ -194,25 +337,34 @@ OutputTransaction::~OutputTransaction() {
   g_transaction.compare_exchange_strong(self, nullptr);
 }
 
-void OutputTransaction::Add(const fs::path& tmp, const fs::path& path, int slot) {
+void OutputTransaction::Add(const fs::path& tmp, const fs::path& path, int slot,
+                            const FileIdentity& id) {
   const std::lock_guard<std::mutex> lock(mutex_);
   for (Pending& p : pending_)
-    if (p.tmp == tmp) {  // the same output written again: its temporary was overwritten
+    if (p.tmp == tmp) {  // the same output written again: its temporary was made afresh
       ReleaseTemporary(slot);
+      p.id = id;
       return;
     }
-  pending_.push_back({tmp, path, slot});
+  pending_.push_back({tmp, path, slot, id});
 }
 
 void OutputTransaction::Commit() {
   const std::lock_guard<std::mutex> lock(mutex_);
   for (std::size_t i = 0; i < pending_.size(); ++i) {
     std::error_code ec;
-    fs::rename(pending_[i].tmp, pending_[i].path, ec);
-    if (ec) {
-      const std::string where = pending_[i].path.string();
+    std::string problem;
+    try {
+      CheckTemporaryIsOurs(pending_[i].tmp, pending_[i].id, pending_[i].path);
+      fs::rename(pending_[i].tmp, pending_[i].path, ec);
+      if (ec)
+        problem = fmt::format("{}: cannot write: {}", pending_[i].path.string(), ec.message());
+    } catch (const Error& e) {
+      problem = e.what();
+    }
+    if (!problem.empty()) {
       pending_.erase(pending_.begin(), pending_.begin() + static_cast<std::ptrdiff_t>(i));
-      throw Error(fmt::format("{}: cannot write: {}", where, ec.message()));
+      throw Error(problem);
     }
     ReleaseTemporary(pending_[i].slot);
   }

@@ -25,18 +25,52 @@ inline constexpr std::uint64_t kMaxReadBytes = 2ull << 30;         // anything e
 // FIFO cannot hang and /dev/zero cannot exhaust memory), larger than `max_bytes`, or unreadable.
 std::string ReadFile(const std::filesystem::path& path, std::uint64_t max_bytes = kMaxReadBytes);
 
+// A file's identity: device and inode.
+struct FileIdentity {
+  std::uint64_t device = 0, inode = 0;
+};
+
 // When WriteAtomically renames its temporary file: at once, or (kWithTransaction, the default)
 // at the Commit of the OutputTransaction alive at the time, if any.
 enum class RenameWhen { kWithTransaction, kNow };
 
 // Writes through `write` into a temporary file beside `path`, then renames it over `path`, so a
-// reader never sees a half-written file. `write` receives the temporary path. On any exception
-// the temporary file is removed and the exception propagates; `path` is left untouched. While
-// the temporary exists it is removed if the process gets SIGINT or SIGTERM (after
-// RemoveTemporariesOnSignals).
+// reader never sees a half-written file. On any exception the temporary file is removed and the
+// exception propagates; `path` is left untouched. While the temporary exists it is removed if the
+// process gets SIGINT or SIGTERM (after RemoveTemporariesOnSignals).
+//
+// The temporary is NAME.PID.tmp (PID: this process), created exclusively and without following
+// links (O_CREAT | O_EXCL | O_NOFOLLOW): whatever was at that name is removed first, never written
+// through. `write` receives a path that opens the file created (/proc/self/fd/N on Linux), not
+// the name, so a link put in its place while it is written is not followed either; before the
+// rename the name must still be that file (a regular file, the same inode), else Error and
+// nothing is renamed. Before creating it, temporaries of the same output left by processes that
+// no longer exist (NAME.PID.tmp of a killed fusedep) are removed (RemoveStaleTemporaries).
 void WriteAtomically(const std::filesystem::path& path,
                      const std::function<void(const std::filesystem::path& tmp)>& write,
                      RenameWhen when = RenameWhen::kWithTransaction);
+
+// Removes NAME.PID.tmp beside `path` for every PID that is not a running process: the
+// temporaries of `path` that a killed process (SIGKILL, a crash, a power cut) left. Only regular
+// files owned by this user are removed, never a link; errors are ignored.
+void RemoveStaleTemporaries(const std::filesystem::path& path);
+
+// Throws Error unless `tmp` is still a regular file with identity `id` (checked before renaming
+// a temporary over `path`).
+void CheckTemporaryIsOurs(const std::filesystem::path& tmp, const FileIdentity& id,
+                          const std::filesystem::path& path);
+
+// Creates the output folder `dir` (and its parents) unless it is one. Throws Error naming it when
+// it is a file (or anything but a folder) or cannot be created.
+void CreateOutputFolder(const std::filesystem::path& dir);
+
+// The file that `named` (a path written inside `naming_file`: an OBJ's mtllib, an MTL's map_Kd, a
+// layout's materials_file) names, relative to naming_file's folder. It must lie inside that
+// folder: not empty, not absolute, no '..' component, and no link leading out of the folder;
+// otherwise Error naming both files. `what` names the field in the message ("mtllib"). The file
+// itself is then read with ReadFile, which refuses what is not a regular file.
+std::filesystem::path ResolveNamedFile(const std::filesystem::path& naming_file,
+                                       const std::string& named, const std::string& what);
 
 // Same, for content already in memory.
 void WriteFileAtomically(const std::filesystem::path& path, std::string_view content,
@@ -68,12 +102,14 @@ class OutputTransaction {
   void Commit();
 
   // Used by WriteAtomically: a finished temporary waiting for Commit (it takes over `slot`).
-  void Add(const std::filesystem::path& tmp, const std::filesystem::path& path, int slot);
+  void Add(const std::filesystem::path& tmp, const std::filesystem::path& path, int slot,
+           const FileIdentity& id);
 
  private:
   struct Pending {
     std::filesystem::path tmp, path;
     int slot;
+    FileIdentity id;
   };
   void Discard();
   std::mutex mutex_;

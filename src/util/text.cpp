@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <nlohmann/json.hpp>
 
 namespace fusedep {
@@ -54,6 +55,46 @@ std::string CodeTextProblem(std::string_view s, std::size_t max_bytes) {
     start = end + 1;
     ++line;
   }
+}
+
+namespace {
+
+// The length of the valid UTF-8 sequence at s[i] (2 to 4), or 0 when there is none.
+std::size_t Utf8SequenceAt(std::string_view s, std::size_t i) {
+  const auto c = static_cast<unsigned char>(s[i]);
+  const std::size_t n = c >= 0xc2 && c <= 0xdf   ? 2
+                        : c >= 0xe0 && c <= 0xef ? 3
+                        : c >= 0xf0 && c <= 0xf4 ? 4
+                                                 : 0;
+  if (n == 0 || i + n > s.size()) return 0;
+  for (std::size_t k = 1; k < n; ++k)
+    if ((static_cast<unsigned char>(s[i + k]) & 0xc0) != 0x80) return 0;
+  return IsUtf8(s.substr(i, n)) ? n : 0;  // overlongs and surrogates are not UTF-8
+}
+
+}  // namespace
+
+std::string Printable(std::string_view s, std::size_t max_bytes) {
+  std::string out;
+  const std::size_t end = std::min(s.size(), max_bytes);
+  for (std::size_t i = 0; i < end;) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    if (c >= 0x20 && c < 0x7f) {
+      out += static_cast<char>(c);
+      ++i;
+    } else if (c == '\n' || c == '\r' || c == '\t' || c == 0) {
+      out += c == '\n' ? "\\n" : c == '\r' ? "\\r" : c == '\t' ? "\\t" : "\\0";
+      ++i;
+    } else if (const std::size_t n = c >= 0x80 ? Utf8SequenceAt(s, i) : 0; n > 0) {
+      out.append(s.substr(i, n));
+      i += n;
+    } else {
+      out += fmt::format("\\x{:02x}", c);
+      ++i;
+    }
+  }
+  if (s.size() > max_bytes) out += "...";
+  return out;
 }
 
 std::string NameProblem(std::string_view s) {

@@ -21,6 +21,13 @@ std::string CodeTextProblem(std::string_view s, std::size_t max_bytes);
 inline constexpr std::size_t kMaxNameBytes = 64;
 std::string NameProblem(std::string_view s);
 
+// `s` made safe to quote in a one-line message: printable ASCII and valid UTF-8 sequences kept,
+// a line break, carriage return, tab or NUL written as \n, \r, \t, \0, any other control byte or
+// byte that is not part of valid UTF-8 as \xNN; cut after `max_bytes` bytes of input with "...".
+// Text read from a user's file (a CSV field, a G-code word) goes through it before it reaches an
+// error message, so a message stays one line of text whatever the file holds.
+std::string Printable(std::string_view s, std::size_t max_bytes = 40);
+
 // `s` with the five XML special characters replaced by entities (&amp; &lt; &gt; &quot; &#39;),
 // safe inside element text and quoted attribute values of SVG and HTML.
 inline std::string XmlEscape(std::string_view s) {
