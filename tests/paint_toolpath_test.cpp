@@ -123,7 +123,7 @@ TEST(PaintToolpath, BadInputIsAnErrorNamingTheLine) {
   EXPECT_NE(ErrorOf("M83\nG1 Xnan E1\n").find("line 2"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG1 X1 Ynan\n").find("not a finite number"), std::string::npos);
   EXPECT_NE(ErrorOf("G20\n").find("inches"), std::string::npos);
-  EXPECT_NE(ErrorOf("M83\nG1 X1e5 E1\n").find("two E words"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 X1e5 E1\n").find("ambiguous"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG1 X1 X2\n").find("line 2"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG1 X1 E1111111111111111111\n").find("out of range"), std::string::npos);
   EXPECT_NE(ErrorOf("M83\nG1 X1 E0.123456789\n").find("decimals"), std::string::npos);
@@ -133,6 +133,45 @@ TEST(PaintToolpath, BadInputIsAnErrorNamingTheLine) {
             std::string::npos);
   // A switch of mode after the last extrusion (end code) is fine.
   EXPECT_EQ(ErrorOf("M83\nG1 X1 E1\nM82\nG1 X5\n"), "");
+}
+
+// The number grammar (toolpath.h): what firmware and other readers would read differently, or
+// what a painted file would leave wrong, is an error naming the line, never a guess.
+TEST(PaintToolpath, NumberGrammarRefusesWhatReadersDisagreeOn) {
+  // Marlin reads X1e3 as X1 and E3 (an extrusion), strtod as X1000 (a travel).
+  const std::string exponent = ErrorOf("M83\nG1 X1e3 Y10\n");
+  EXPECT_NE(exponent.find("line 2"), std::string::npos) << exponent;
+  EXPECT_NE(exponent.find("'X1e3' is ambiguous"), std::string::npos) << exponent;
+  EXPECT_NE(ErrorOf("M83\nG1 X1 E1e9\n").find("'E1e9' is ambiguous"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 X1.5E-3\n").find("ambiguous"), std::string::npos);
+  // A G without its number, and a command number no int holds, were read as G0.
+  EXPECT_NE(ErrorOf("M83\nGX20 Y20 E5\n").find("'GX20': G without a command number"),
+            std::string::npos)
+      << ErrorOf("M83\nGX20 Y20 E5\n");
+  EXPECT_NE(ErrorOf("M83\nG12345678901234567890 X1 E1\n").find("out of range"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nM\n").find("M without a command number"), std::string::npos);
+  // Line numbers and checksums: the painted lines would keep a stale checksum.
+  EXPECT_NE(ErrorOf("M83\nN10 G1 X1 E1*77\n").find("checksum"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nG1 X1 E1*77\n").find("line 2"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\nn3 G1 X1\n").find("line number"), std::string::npos);
+  // Markers beyond any bead (a 1000 mm bead made the preview unbounded).
+  EXPECT_NE(ErrorOf("M83\n;WIDTH:1000\nG1 X1 E1\n").find("width marker"), std::string::npos);
+  EXPECT_NE(ErrorOf("M83\n;HEIGHT:1e-3\nG1 X1 E1\n").find("height marker"), std::string::npos);
+  // Exponents are no G-code in G92 either; a word's text in a message is printable.
+  EXPECT_NE(ErrorOf("M83\nG92 E1e2\n").find("not a finite number"), std::string::npos);
+  const std::string control = ErrorOf("M83\nG\x01\x02 X1\n");
+  EXPECT_NE(control.find("'G\\x01\\x02'"), std::string::npos) << control;
+  const std::string g92 = ErrorOf("M83\nG92 E\x1b[2J\n");
+  EXPECT_NE(g92.find("E\\x1b[2J"), std::string::npos) << g92;
+  // What stays accepted: words without spaces (but for E after a number), case, signs, "G01".
+  const Toolpath tp = ReadToolpath("M83\nG1X10Y20\nG01 x-1.5 y+2. e.25\nG1 X3 E1 ; e1e3\n");
+  ASSERT_EQ(tp.moves.size(), 3u);
+  EXPECT_DOUBLE_EQ(tp.moves[0].to[0], 10);
+  EXPECT_DOUBLE_EQ(tp.moves[0].to[1], 20);
+  EXPECT_DOUBLE_EQ(tp.moves[1].to[0], -1.5);
+  EXPECT_DOUBLE_EQ(tp.moves[1].to[1], 2);
+  EXPECT_DOUBLE_EQ(tp.moves[1].e, 0.25);
+  EXPECT_DOUBLE_EQ(tp.moves[2].e, 1);
 }
 
 TEST(PaintToolpath, FeatureNamesRoundTrip) {

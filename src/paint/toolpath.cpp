@@ -11,6 +11,7 @@
 #include "print/printer.h"
 #include "util/error.h"
 #include "util/files.h"
+#include "util/text.h"
 
 namespace fusedep {
 
@@ -101,15 +102,28 @@ bool After(std::string_view s, std::string_view prefix, std::string_view* rest) 
   return true;
 }
 
-// A word's number: [+-]digits[.digits]; `decimals` gets the digits after the point.
+// A word's number (toolpath.h, "Number grammar"): [+-] then digits with at most one decimal
+// point, at least one digit; `decimals` gets the digits after the point. No exponent (fixed
+// format), no nan or inf, nothing after it.
 bool ParseNumber(std::string_view s, double* value, int* decimals) {
   if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  if (s.empty()) return false;
-  const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), *value);
+  if (s.empty() || s.front() == '+') return false;
+  const auto [ptr, ec] =
+      std::from_chars(s.data(), s.data() + s.size(), *value, std::chars_format::fixed);
   if (ec != std::errc() || ptr != s.data() + s.size() || !std::isfinite(*value)) return false;
   const auto dot = s.find('.');
   *decimals = dot == std::string_view::npos ? 0 : static_cast<int>(s.size() - dot - 1);
   return true;
+}
+
+bool IsNumberChar(char c) {
+  return std::isdigit(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '+';
+}
+
+// The word starting at words[i] up to the next space (for messages).
+std::string_view WordAt(std::string_view words, std::size_t i) {
+  const auto end = words.find_first_of(" \t", i);
+  return words.substr(i, end == std::string_view::npos ? std::string_view::npos : end - i);
 }
 
 // The index of axis letter X Y Z E (any case) in X Y Z E order, or -1.
@@ -143,12 +157,14 @@ GcodeInterpreter::GcodeInterpreter(MoveFn on_move) : on_move_(std::move(on_move)
 
 void GcodeInterpreter::Comment(std::string_view c) {
   std::string_view rest;
-  auto number = [&](std::string_view what) {
+  auto number = [&](std::string_view what, double most) {
     double v = 0;
     int d = 0;
-    if (!ParseNumber(rest, &v, &d) || v < 0)
+    if (!ParseNumber(rest, &v, &d) || v < 0 || v > most)
       throw Error(
-          fmt::format("G-code line {}: {} marker with a bad value '{}'", line_, what, rest));
+          fmt::format("G-code line {}: {} marker with a bad value '{}' (a number from 0 to "
+                      "{:g} mm)",
+                      line_, what, Printable(rest), most));
     return v;
   };
   if (c == ";LAYER_CHANGE" || c == "; CHANGE_LAYER" || c.starts_with(";LAYER:")) {
@@ -157,11 +173,11 @@ void GcodeInterpreter::Comment(std::string_view c) {
   } else if (After(c, ";TYPE:", &rest) || After(c, "; FEATURE:", &rest)) {
     feature_ = FeatureOf(rest);
   } else if (After(c, ";WIDTH:", &rest) || After(c, "; LINE_WIDTH:", &rest)) {
-    width_ = static_cast<float>(number("width"));
+    width_ = static_cast<float>(number("width", kMaxBeadSize));
   } else if (After(c, ";HEIGHT:", &rest) || After(c, "; LAYER_HEIGHT:", &rest)) {
-    height_ = static_cast<float>(number("height"));
+    height_ = static_cast<float>(number("height", kMaxBeadSize));
   } else if (After(c, ";Z:", &rest)) {
-    const double z = number("Z");
+    const double z = number("Z", kMaxCoordinate);
     if (layer_ >= 0) layer_z_.back() = z;
   }
 }
@@ -191,9 +207,13 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
       continue;
     }
     std::size_t j = i + 1;
-    while (j < words.size() && (std::isdigit(static_cast<unsigned char>(words[j])) ||
-                                words[j] == '.' || words[j] == '-' || words[j] == '+'))
-      ++j;
+    while (j < words.size() && IsNumberChar(words[j])) ++j;
+    if (j < words.size() && j > i + 1 && (words[j] == 'e' || words[j] == 'E'))
+      throw Error(fmt::format(
+          "G-code line {}: '{}' is ambiguous: firmware reads a number directly followed by E as "
+          "two words (X1e3 is X1 E3), other readers as an exponent (X1000); write the E word "
+          "after a space, and numbers without an exponent",
+          line_, Printable(WordAt(words, i))));
     double v = 0;
     int decimals = 0;
     const std::string_view num = words.substr(i + 1, j - i - 1);
@@ -204,8 +224,8 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
         throw Error(fmt::format("G-code line {}: two {} words in one move", line_, letter));
       seen |= bit;
       if (!ParseNumber(num, &v, &decimals))
-        throw Error(
-            fmt::format("G-code line {}: {} word '{}' is not a finite number", line_, letter, num));
+        throw Error(fmt::format("G-code line {}: {} word '{}' is not a finite number", line_,
+                                letter, Printable(num)));
       CheckRange(letter, v, decimals);
       if (letter == 'F') {
         if (v <= 0) throw Error(fmt::format("G-code line {}: feed rate F{} <= 0", line_, v));
@@ -273,11 +293,15 @@ void GcodeInterpreter::Feed(std::string_view line) {
     Comment(line);
     return;
   }
-  line = Trim(line.substr(0, line.find_first_of(";*")));
-  if (line.size() >= 2 && (line[0] == 'N' || line[0] == 'n')) {  // a line number: skip it
-    const auto sp = line.find_first_of(" \t");
-    line = sp == std::string_view::npos ? std::string_view{} : Trim(line.substr(sp));
-  }
+  const auto cut = line.find_first_of(";*");
+  const char first = static_cast<char>(std::toupper(static_cast<unsigned char>(line[0])));
+  if ((cut != std::string_view::npos && line[cut] == '*') ||
+      (first == 'N' && line.size() >= 2 && std::isdigit(static_cast<unsigned char>(line[1]))))
+    throw Error(fmt::format(
+        "G-code line {}: a line number or checksum ('{}'): a printer host adds these when it "
+        "sends a file, and painting would leave them wrong; paint the file the slicer wrote",
+        line_, Printable(line)));
+  line = Trim(line.substr(0, cut));
   std::size_t end = 1;
   while (end < line.size() && std::isdigit(static_cast<unsigned char>(line[end]))) ++end;
   const char letter =
@@ -285,7 +309,13 @@ void GcodeInterpreter::Feed(std::string_view line) {
   if (letter != 'G' && letter != 'M') return;
   if (end < line.size() && line[end] == '.') return;  // G29.1 and the like: not ours
   int code = 0;
-  std::from_chars(line.data() + 1, line.data() + end, code);
+  const auto [code_end, code_ec] = std::from_chars(line.data() + 1, line.data() + end, code);
+  if (end == 1)
+    throw Error(fmt::format("G-code line {}: '{}': {} without a command number", line_,
+                            Printable(WordAt(line, 0)), letter));
+  if (code_ec != std::errc() || code_end != line.data() + end)
+    throw Error(fmt::format("G-code line {}: '{}': the command number is out of range", line_,
+                            Printable(WordAt(line, 0))));
   const std::string_view words = line.substr(end);
   if (letter == 'G') {
     if (code == 0 || code == 1) {
@@ -312,7 +342,7 @@ void GcodeInterpreter::Feed(std::string_view line) {
         int d = 0;
         if (!ParseNumber(words.substr(i + 1, j - i - 1), &v, &d))
           throw Error(fmt::format("G-code line {}: G92 word '{}' is not a finite number", line_,
-                                  words.substr(i, j - i)));
+                                  Printable(words.substr(i, j - i))));
         CheckRange(words[i], v, d);
         pos_[static_cast<std::size_t>(axis)] = v;
         i = j;
@@ -334,7 +364,14 @@ std::string_view Toolpath::Line(std::int64_t i) const {
 Toolpath ReadToolpath(std::string text, const FractionFn& progress) {
   Toolpath tp;
   tp.text = std::move(text);
-  GcodeInterpreter in([&tp](const ToolpathMove& m) { tp.moves.push_back(m); });
+  GcodeInterpreter in([&tp](const ToolpathMove& m) {
+    if (static_cast<std::int64_t>(tp.moves.size()) >= kMaxToolpathMoves)
+      throw Error(
+          fmt::format("G-code line {}: more than {} moves (G0/G1); fusedep paints at most "
+                      "that many",
+                      m.line + 1, kMaxToolpathMoves));
+    tp.moves.push_back(m);
+  });
   std::size_t start = 0;
   const std::string_view all(tp.text);
   while (start <= all.size()) {

@@ -19,9 +19,20 @@
 // pulls `-E` mm back; the following E > 0 first pays that back (an unretraction), and only what
 // it extrudes beyond it is new material through the chamber (DepositMm). A travel is a move with
 // no deposited material.
-// Bad input (non-finite, unparsable or out-of-range numbers, a word twice in one move, a line
-// longer than kMaxGcodeLine bytes, more than kMaxGcodeLines lines) is an Error naming the line
-// number.
+//
+// Number grammar. A command is G or M and a whole number that fits an int (G1, G01; "G" alone or
+// a 20-digit number is refused); a subcommand (G29.1) is passed through. A word is a letter and
+// its number: an optional sign, digits with at most one decimal point, at least one digit (no
+// exponent, nan or inf). Words may stand without spaces between them (G1X10Y20), except that a
+// number directly followed by E is refused: firmware (Marlin) reads X1e3 as X1 and E3, other
+// readers (PrusaSlicer's, strtod) as X1000, and the two disagree about whether the move extrudes.
+// Line numbers and checksums (N10 ... *77), which a printer host adds when it sends a file and
+// which a painted file would leave wrong, are refused; so are ;WIDTH: and ;HEIGHT: markers above
+// kMaxBeadSize (100 mm).
+// Bad input (non-finite, unparsable or out-of-range numbers, a word twice in one move, the cases
+// above, a line longer than kMaxGcodeLine bytes, more than kMaxGcodeLines lines or
+// kMaxToolpathMoves moves) is an Error naming the line number; text from the file in a message
+// is made printable (util/text.h).
 #pragma once
 #include <array>
 #include <cstdint>
@@ -32,10 +43,14 @@
 
 namespace fusedep {
 
-inline constexpr std::size_t kMaxGcodeLine = 4096;           // bytes
-inline constexpr std::int64_t kMaxGcodeLines = 200'000'000;  // lines
-inline constexpr std::uint64_t kMaxGcodeBytes = 4ull << 30;  // a file, bytes
-inline constexpr int kMaxEDecimals = 8;                      // decimals of an E word
+// The reader's bounds (README, "Limits"): the file, its lines (8 bytes each besides the text) and
+// its moves (ToolpathMove, about 100 bytes each) are held in memory for the writer; at the bounds
+// that is at most about 2 GiB.
+inline constexpr std::size_t kMaxGcodeLine = 4096;            // bytes
+inline constexpr std::int64_t kMaxGcodeLines = 32'000'000;    // lines
+inline constexpr std::int64_t kMaxToolpathMoves = 8'000'000;  // G0/G1 moves
+inline constexpr std::uint64_t kMaxGcodeBytes = 1ull << 30;   // a file, bytes
+inline constexpr int kMaxEDecimals = 8;                       // decimals of an E word
 
 // The feature kinds fusedep distinguishes (each slicer's names map onto these; FeatureOf).
 enum class Feature : std::uint8_t {
