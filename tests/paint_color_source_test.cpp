@@ -51,6 +51,18 @@ TEST(PaintColorSource, GradientAlongADirection) {
   EXPECT_NEAR(s->At({5, 0, 0})[2], 0.5, 1e-9);
 }
 
+// A direction's length does not matter, however large or small: 1e200 squared overflowed to
+// infinity, every unit component became 0 and the gradient one colour.
+TEST(PaintColorSource, GradientDirectionsOfAnyScale) {
+  for (const char* dir : {"1,1,0", "1e200,1e200,0", "1e-200,1e-200,0", "3e307,3e307,-0"}) {
+    const auto s = MakeColorSource(std::string("gradient:") + dir + ":#ff0000,#0000ff", kBox);
+    // Along (1, 1, 0) over the box: from x + y = 0 (red) to x + y = 30 (blue); (5, 10) is half.
+    EXPECT_NEAR(s->At({0, 0, 7})[0], 1.0, 1e-9) << dir;
+    EXPECT_NEAR(s->At({10, 20, 7})[2], 1.0, 1e-9) << dir;
+    EXPECT_NEAR(s->At({5, 10, 0})[0], 0.5, 1e-9) << dir;
+  }
+}
+
 TEST(PaintColorSource, PlanarProjectionsFromEachSide) {
   testing::TempDir dir;
   const std::string img = Quadrants(dir);

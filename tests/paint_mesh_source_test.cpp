@@ -2,6 +2,7 @@
 // UV interpolation and texture lookup (against hand-computed values), Kd-only materials,
 // placement on the G-code's box, and the loader's errors.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <cmath>
 #include <filesystem>
@@ -204,6 +205,46 @@ TEST_F(PaintMeshErrors, MissingFilesAndMissingUvsAreOneLineErrors) {
   const Box box{{-9.8, -9.8, 0.2}, {9.8, 9.8, 12}};
   const auto s = MakeColorSource("mesh:" + MeshPath() + ":0,0,0", box);
   EXPECT_NEAR(s->At({0, 0, 12.5})[0], 0.5, 1e-6);
+}
+
+// Hostile meshes: numbers tinyobjloader reads as infinity or 0, files outside the mesh's folder,
+// a FIFO, and a texture shared by several materials (each loaded it again: 4.29 GB for five).
+TEST_F(PaintMeshErrors, HostileMeshesAreRefusedAndSharedTexturesLoadedOnce) {
+  const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl k\nf 1 2 3\n";
+  Write("k.mtl", "newmtl k\nKd 1 0 0\n");
+  for (const char* v : {"v 1e999 0 0", "v nan nan nan", "v 0 inf 0", "v 1 2 3e7", "vt nan 0"}) {
+    const std::string obj = Write("n.obj", "mtllib k.mtl\n" + std::string(v) + "\n" + tri);
+    EXPECT_NE(Error(obj).find("is not a finite number within"), std::string::npos)
+        << v << ": " << Error(obj);
+    EXPECT_NE(Error(obj).find("line 2"), std::string::npos) << v;
+  }
+  // Named files stay in the naming file's folder: an MTL by '..' or an absolute path, a texture
+  // by an absolute path.
+  fs::create_directories(dir_ / "sub");
+  std::ofstream(dir_ / "sub" / "m.obj") << "mtllib ../k.mtl\n" + tri;
+  EXPECT_NE(Error((dir_ / "sub" / "m.obj").string()).find("inside the folder"), std::string::npos);
+  const std::string zero = Write("z.obj", "mtllib /dev/zero\n" + tri);
+  EXPECT_NE(Error(zero).find("inside the folder"), std::string::npos) << Error(zero);
+  Write("shadow.mtl", "newmtl k\nKd 1 1 1\nmap_Kd /etc/hostname\n");
+  const std::string shadow = Write("s.obj", "mtllib shadow.mtl\nvt 0 0\n" + tri);
+  EXPECT_NE(Error(shadow).find("'/etc/hostname' is not a file inside the folder"),
+            std::string::npos)
+      << Error(shadow);
+  // An MTL that is a FIFO is refused at once, not waited on.
+  ASSERT_EQ(::mkfifo((dir_ / "fifo.mtl").c_str(), 0600), 0);
+  const std::string fifo = Write("f.obj", "mtllib fifo.mtl\n" + tri);
+  EXPECT_NE(Error(fifo).find("not a regular file"), std::string::npos) << Error(fifo);
+  // Two materials on one texture file: one texture in memory.
+  fs::copy_file(testing::PaintData("tests/data/paint/stripes.png"), dir_ / "stripes.png");
+  Write("two.mtl", "newmtl a\nmap_Kd stripes.png\nnewmtl b\nmap_Kd ./stripes.png\n");
+  const std::string two =
+      Write("two.obj",
+            "mtllib two.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n"
+            "usemtl a\nf 1/1 2/2 3/3\nusemtl b\nf 1/1 3/3 2/2\n");
+  const TexturedMesh mesh = LoadTexturedMesh(two);
+  ASSERT_EQ(mesh.materials.size(), 2u);
+  EXPECT_EQ(mesh.textures.size(), 1u);
+  EXPECT_EQ(mesh.materials[0].texture, mesh.materials[1].texture);
 }
 
 }  // namespace

@@ -53,6 +53,24 @@ TEST(PaintResample, NothingToPaintIsAnError) {
   EXPECT_THROW(Resample(tp, 1.0, 1.0, DefaultVisibility(), XSource()), Error);
 }
 
+// One 281-byte move asked for 9.6 million steps (2.3 GB) under the old bound of 50 million: the
+// bound (nozzle_units.h's kMaxVolumeSteps) holds after the step and filament conversions.
+TEST(PaintResample, StepCountIsBoundedBeforeAnythingIsAllocated) {
+  const Toolpath tp = ReadToolpath("M83\nG1 X20 Y20 E2000000\n");
+  const double area = 0.25 * 3.141592653589793 * 1.75 * 1.75;  // 2.405 mm^2
+  // 2e6 mm x 2.405 mm^2 = 4.81e6 mm^3: 9.62e6 steps of 0.5 mm^3, 481057 of 10 mm^3 (rounded up).
+  try {
+    Resample(tp, area, 0.5, DefaultVisibility(), XSource());
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("9.62e+06 steps, more than the 4000000"),
+              std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("--step-volume"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(Resample(tp, area, 10, DefaultVisibility(), XSource()).count, 481057);
+}
+
 TEST(PaintVisibility, DefaultsAndOverrides) {
   const Visibility d = DefaultVisibility();
   EXPECT_EQ(d[Feature::kExternalPerimeter], 1);

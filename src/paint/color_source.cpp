@@ -168,8 +168,12 @@ std::unique_ptr<ColorSource> MakeColorSource(const std::string& spec, const Box&
           throw Error(fmt::format("--color {}: direction '{}' is not three numbers", spec, axis));
         }
       }
+      // Scaled by its largest component first: the squares of 1e200 overflow to infinity (and
+      // those of 1e-200 vanish), which made every direction's unit vector zero or NaN.
+      const double largest = std::max({std::abs(dir[0]), std::abs(dir[1]), std::abs(dir[2])});
+      if (!(largest > 0)) throw Error(fmt::format("--color {}: the direction is zero", spec));
+      for (double& d : dir) d /= largest;
       const double len = std::sqrt(Dot(dir, dir));
-      if (!(len > 0)) throw Error(fmt::format("--color {}: the direction is zero", spec));
       for (double& d : dir) d /= len;
     }
     std::vector<Vec> colors;

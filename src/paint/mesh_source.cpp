@@ -6,13 +6,18 @@
 #include <tiny_obj_loader.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <nanoflann.hpp>
+#include <sstream>
 
 #include "color/color_space.h"
 #include "image/image.h"
 #include "util/error.h"
+#include "util/files.h"
+#include "util/text.h"
 
 namespace fusedep {
 
@@ -33,40 +38,118 @@ std::string FirstLine(const std::string& s) {
   return s.substr(0, p);
 }
 
-MeshTexture LoadTexture(const fs::path& file) {
-  const Image img = LoadImage(file);  // its error names the file
-  MeshTexture t;
-  t.width = img.width;
-  t.height = img.height;
-  t.linear.resize(img.rgb.size());
-  for (std::size_t i = 0; i < img.rgb.size(); ++i)
-    t.linear[i] = static_cast<float>(color::SrgbToLinear(img.rgb[i] / 255.0));
-  return t;
+// Reads the MTL libraries an OBJ names, each through ReadFile and only from the OBJ's folder,
+// and remembers which file each material came from (its textures are relative to that file).
+class CheckedMaterialReader : public tinyobj::MaterialReader {
+ public:
+  explicit CheckedMaterialReader(fs::path obj) : obj_(std::move(obj)) {}
+  bool operator()(const std::string& name, std::vector<tinyobj::material_t>* materials,
+                  std::map<std::string, int>* map, std::string* warn, std::string* err) override {
+    const fs::path file = ResolveNamedFile(obj_, name, "mtllib");
+    std::string text;
+    try {
+      text = ReadFile(file, kMaxMtlFileBytes);
+    } catch (const Error& e) {
+      throw Error(
+          fmt::format("{}: its MTL library is missing or unreadable: {}", obj_.string(), e.what()));
+    }
+    std::istringstream in(text);
+    tinyobj::LoadMtl(map, materials, &in, warn, err);
+    source_.resize(materials->size(), file);
+    return true;
+  }
+  // The MTL file material `i` was read from.
+  const fs::path& Source(std::size_t i) const { return source_.at(i); }
+
+ private:
+  fs::path obj_;
+  std::vector<fs::path> source_;
+};
+
+// Every number of the OBJ's v, vt and vn lines: finite, within kMaxMeshCoordinate.
+void CheckObjNumbers(std::string_view text, const std::string& name) {
+  std::size_t line = 0;
+  for (std::size_t start = 0; start < text.size();) {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string_view::npos) end = text.size();
+    std::string_view l = text.substr(start, end - start);
+    start = end + 1;
+    ++line;
+    while (!l.empty() && (l.front() == ' ' || l.front() == '\t')) l.remove_prefix(1);
+    const bool vertex =
+        l.size() > 1 && l[0] == 'v' &&
+        (l[1] == ' ' || l[1] == '\t' ||
+         ((l[1] == 't' || l[1] == 'n') && l.size() > 2 && (l[2] == ' ' || l[2] == '\t')));
+    if (!vertex) continue;
+    l.remove_prefix(l.find_first_of(" \t"));
+    while (!l.empty()) {
+      const std::size_t a = l.find_first_not_of(" \t\r");
+      if (a == std::string_view::npos) break;
+      const std::size_t b = std::min(l.find_first_of(" \t\r", a), l.size());
+      const std::string_view word = l.substr(a, b - a);
+      l.remove_prefix(b);
+      if (word.front() == '#') break;  // a comment ends the line
+      double v = 0;
+      const char* first = word.data() + (word.front() == '+' ? 1 : 0);
+      const auto [ptr, ec] = std::from_chars(first, word.data() + word.size(), v);
+      if (ec != std::errc() || ptr != word.data() + word.size() || !std::isfinite(v) ||
+          std::abs(v) > kMaxMeshCoordinate)
+        throw Error(fmt::format("{}: line {}: '{}' is not a finite number within +-{:g}", name,
+                                line, Printable(word), kMaxMeshCoordinate));
+    }
+  }
 }
 
-void ReadMaterials(const tinyobj::ObjReader& reader, const fs::path& base, const std::string& name,
+// 8-bit sRGB to linear light, the values SampleTexture interpolates.
+const std::array<float, 256>& LinearOfByte() {
+  static const std::array<float, 256> table = [] {
+    std::array<float, 256> t{};
+    for (int i = 0; i < 256; ++i) t[i] = static_cast<float>(color::SrgbToLinear(i / 255.0));
+    return t;
+  }();
+  return table;
+}
+
+void ReadMaterials(const std::vector<tinyobj::material_t>& materials,
+                   const CheckedMaterialReader& files, const std::string& name,
                    TexturedMesh& mesh) {
-  for (const tinyobj::material_t& m : reader.GetMaterials()) {
+  std::map<fs::path, int> loaded;  // texture file -> index: a shared texture is read once
+  std::int64_t pixels = 0;
+  for (std::size_t k = 0; k < materials.size(); ++k) {
+    const tinyobj::material_t& m = materials[k];
     MeshMaterial mm;
     mm.name = m.name;
     for (int i = 0; i < 3; ++i) mm.kd[i] = std::clamp(double(m.diffuse[i]), 0.0, 1.0);
     if (!m.diffuse_texname.empty()) {
-      const fs::path file = base / m.diffuse_texname;
-      if (!fs::is_regular_file(file))
-        throw Error(fmt::format("{}: texture '{}' of material '{}' not found ({})", name,
-                                m.diffuse_texname, m.name, file.string()));
-      mm.texture = static_cast<int>(mesh.textures.size());
-      mesh.textures.push_back(LoadTexture(file));
+      const fs::path file = ResolveNamedFile(files.Source(k), m.diffuse_texname, "map_Kd");
+      std::error_code ec;
+      const fs::path key = fs::weakly_canonical(file, ec);
+      if (const auto it = loaded.find(key); it != loaded.end()) {
+        mm.texture = it->second;
+      } else {
+        if (!fs::exists(file))
+          throw Error(fmt::format("{}: texture '{}' of material '{}' not found ({})", name,
+                                  Printable(m.diffuse_texname), Printable(m.name), file.string()));
+        Image img = LoadImage(file);  // its error names the file
+        pixels += img.Pixels();
+        if (pixels > kMaxTexturePixels)
+          throw Error(fmt::format("{}: its textures hold more than {} Mpx together ({} is {} x {})",
+                                  name, kMaxTexturePixels >> 20, file.string(), img.width,
+                                  img.height));
+        mm.texture = static_cast<int>(mesh.textures.size());
+        mesh.textures.push_back({img.width, img.height, std::move(img.rgb)});
+        loaded.emplace(key, mm.texture);
+      }
     }
     mesh.materials.push_back(std::move(mm));
   }
 }
 
-void ReadFaces(const tinyobj::ObjReader& reader, const std::string& name, TexturedMesh& mesh) {
-  const tinyobj::attrib_t& attrib = reader.GetAttrib();
+void ReadFaces(const tinyobj::attrib_t& attrib, const std::vector<tinyobj::shape_t>& shapes,
+               const std::string& name, TexturedMesh& mesh) {
   for (std::size_t v = 0; v + 2 < attrib.vertices.size(); v += 3)
     mesh.vertices.push_back({attrib.vertices[v], attrib.vertices[v + 1], attrib.vertices[v + 2]});
-  for (const tinyobj::shape_t& shape : reader.GetShapes()) {
+  for (const tinyobj::shape_t& shape : shapes) {
     const auto& idx = shape.mesh.indices;
     for (std::size_t f = 0; f < shape.mesh.num_face_vertices.size(); ++f) {
       if (shape.mesh.num_face_vertices[f] != 3) continue;  // lines and points: no surface
@@ -154,26 +237,26 @@ std::optional<Vec> ParseOffset(const std::string& s) {
 }  // namespace
 
 TexturedMesh LoadTexturedMesh(const std::string& obj_path) {
-  if (!fs::is_regular_file(obj_path)) throw Error(fmt::format("{}: no such mesh file", obj_path));
-  tinyobj::ObjReaderConfig config;
-  config.triangulate = true;
-  config.vertex_color = false;
-  const fs::path base = fs::path(obj_path).parent_path();
-  config.mtl_search_path = base.empty() ? std::string("./") : base.string() + "/";
-  tinyobj::ObjReader reader;
-  if (!reader.ParseFromFile(obj_path, config) || !reader.Valid())
-    throw Error(fmt::format("{}: cannot read the OBJ: {}", obj_path, FirstLine(reader.Error())));
-  const std::string& warn = reader.Warning();
-  if (const auto p = warn.find("Material file ["); p != std::string::npos)
-    throw Error(
-        fmt::format("{}: its MTL library is missing: {}", obj_path, FirstLine(warn.substr(p))));
+  std::error_code ec;
+  if (!fs::exists(obj_path, ec)) throw Error(fmt::format("{}: no such mesh file", obj_path));
+  const std::string text = ReadFile(obj_path, kMaxMeshFileBytes);
+  CheckObjNumbers(text, obj_path);
+  CheckedMaterialReader files{fs::path(obj_path)};
+  tinyobj::attrib_t attrib;
+  std::vector<tinyobj::shape_t> shapes;
+  std::vector<tinyobj::material_t> materials;
+  std::string warn, err;
+  std::istringstream in(text);
+  if (!tinyobj::LoadObj(&attrib, &shapes, &materials, &warn, &err, &in, &files, true, false))
+    throw Error(fmt::format("{}: cannot read the OBJ: {}", obj_path, Printable(FirstLine(err))));
   if (const auto p = warn.find("not found in .mtl"); p != std::string::npos)
-    throw Error(fmt::format("{}: {}", obj_path, FirstLine(warn.substr(warn.rfind('\n', p) + 1))));
-  if (reader.GetMaterials().empty())
+    throw Error(fmt::format("{}: {}", obj_path,
+                            Printable(FirstLine(warn.substr(warn.rfind('\n', p) + 1)), 200)));
+  if (materials.empty())
     throw Error(fmt::format("{}: no materials (the OBJ names no MTL library, mtllib)", obj_path));
   TexturedMesh mesh;
-  ReadMaterials(reader, base, obj_path, mesh);
-  ReadFaces(reader, obj_path, mesh);
+  ReadMaterials(materials, files, obj_path, mesh);
+  ReadFaces(attrib, shapes, obj_path, mesh);
   return mesh;
 }
 
@@ -308,10 +391,11 @@ std::array<double, 3> SampleTexture(const MeshTexture& t, double u, double v) {
   const long x0 = static_cast<long>(std::floor(x)), y0 = static_cast<long>(std::floor(y));
   const std::size_t xs[2] = {wrap(x0, t.width), wrap(x0 + 1, t.width)};
   const std::size_t ys[2] = {wrap(y0, t.height), wrap(y0 + 1, t.height)};
+  const std::array<float, 256>& linear = LinearOfByte();
   Vec c{};
   for (int i = 0; i < 3; ++i) {
     auto at = [&](int a, int b) {
-      return double(t.linear[(ys[b] * static_cast<std::size_t>(t.width) + xs[a]) * 3 + i]);
+      return double(linear[t.srgb[(ys[b] * static_cast<std::size_t>(t.width) + xs[a]) * 3 + i]]);
     };
     c[i] = (1 - fy) * ((1 - fx) * at(0, 0) + fx * at(1, 0)) +
            fy * ((1 - fx) * at(0, 1) + fx * at(1, 1));

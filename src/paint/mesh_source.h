@@ -6,6 +6,16 @@
 // diffuse texture `map_Kd` (PNG or JPEG, path relative to the MTL's folder) when it has one, else
 // its `Kd` (read as linear RGB). Kd is not multiplied into a texture.
 //
+// Files and bounds. fusedep reads the OBJ, each MTL and each texture itself (util/files.h's
+// ReadFile: regular files only, so a FIFO or device is refused, never read, each within its size
+// limit), and hands tinyobjloader only text. A file named inside another (mtllib in the OBJ,
+// map_Kd in an MTL) must lie in the naming file's folder (ResolveNamedFile: relative, no '..',
+// no link leading out). Every number of a v, vt or vn line must be finite and within
+// kMaxMeshCoordinate (tinyobjloader reads "nan" as 0 and 1e999 as infinity, which passed the fit
+// check). A texture file used by several materials is loaded once, and a mesh's textures hold at
+// most kMaxTexturePixels together, kept as 8-bit sRGB (3 bytes a pixel) and turned into linear
+// light when sampled.
+//
 // Texture lookup: the surface point's UV is the barycentric interpolation of its triangle's
 // corner UVs; u runs right and v up (OBJ's convention: v = 0 is the image's bottom row). UVs
 // outside [0, 1] wrap (repeat), as renderers tile them; samples are bilinear in linear light
@@ -39,6 +49,10 @@ inline constexpr double kMeshFitAbsolute = 1.0;   // mm
 inline constexpr double kMeshFitRelative = 0.02;  // of the larger size
 // The most triangles and index samples a mesh may have.
 inline constexpr std::int64_t kMaxMeshTriangles = 20'000'000;
+inline constexpr std::uint64_t kMaxMeshFileBytes = 256ull << 20;  // an OBJ
+inline constexpr std::uint64_t kMaxMtlFileBytes = 4ull << 20;     // an MTL
+inline constexpr double kMaxMeshCoordinate = 1.0e7;               // mm (print/printer.h's bound)
+inline constexpr std::int64_t kMaxTexturePixels = std::int64_t{64} << 20;  // all textures
 
 struct MeshMaterial {
   std::string name;
@@ -48,7 +62,7 @@ struct MeshMaterial {
 
 struct MeshTexture {
   int width = 0, height = 0;
-  std::vector<float> linear;  // width x height x 3, linear RGB, row 0 at the top
+  std::vector<std::uint8_t> srgb;  // width x height x 3, 8-bit sRGB, row 0 at the top
 };
 
 struct TexturedMesh {
@@ -61,8 +75,9 @@ struct TexturedMesh {
 };
 
 // Reads an OBJ, its MTL and textures. Throws Error (one line, naming the file) for a missing or
-// unreadable OBJ, MTL or texture, a face without a material, a textured face without UVs, or no
-// faces.
+// unreadable OBJ, MTL or texture, a file named outside the naming file's folder, a number that is
+// not finite or out of range, textures over kMaxTexturePixels, a face without a material, a
+// textured face without UVs, or no faces.
 TexturedMesh LoadTexturedMesh(const std::string& obj_path);
 
 // Exact closest point of triangle (a, b, c) to p, with its barycentric coordinates (of a, b, c).

@@ -163,6 +163,11 @@ PaintResult Paint(const Toolpath& path, const ColorSource& source, const GamutMa
   report("resample", 0);
   PaintSteps steps = Resample(path, area, settings.step_volume, settings.visibility, source,
                               [&](double f) { report("resample", f); });
+  if (std::none_of(steps.weight.begin(), steps.weight.end(), [](float w) { return w > 0; }))
+    throw Error(
+        "paint: no step is seen: every extruding move is of a feature with visibility 0 (only "
+        "infill or inner walls, or every --visibility set to 0), so there is nothing to plan a "
+        "colour for; give a feature a weight, e.g. --visibility infill=1");
   report("gamut", 0);
   GamutMapped mapped = MapTargets(steps, gamut, settings.threads);
   std::vector<float> target_srgb = mapped.srgb;

@@ -1,9 +1,13 @@
 // Orthographic z-buffered bead render (preview.h).
 #include "paint/preview.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
+
+#include "util/error.h"
 
 namespace fusedep {
 
@@ -25,14 +29,15 @@ struct Camera {
   Vec right, up, forward, centre;
   double scale = 1;  // px per mm
   int size = 0;
-  Camera(Vec towards_viewer, const Box& box, int px) : size(px) {
+  // Frames `box` (at least `min_extent` mm from its centre across the view).
+  Camera(Vec towards_viewer, const Box& box, int px, double min_extent) : size(px) {
     forward = Unit({-towards_viewer[0], -towards_viewer[1], -towards_viewer[2]});
     const Vec z{0, 0, 1};
     const Vec world_up = std::abs(Dot(forward, z)) > 0.99 ? Vec{0, 1, 0} : z;
     right = Unit(Cross(forward, world_up));
     up = Cross(right, forward);
     for (int i = 0; i < 3; ++i) centre[i] = 0.5 * (box.lo[i] + box.hi[i]);
-    double extent = 1e-6;
+    double extent = std::max(1e-6, min_extent);
     for (int c = 0; c < 8; ++c) {
       const Vec p{c & 1 ? box.hi[0] : box.lo[0], c & 2 ? box.hi[1] : box.lo[1],
                   c & 4 ? box.hi[2] : box.lo[2]};
@@ -48,52 +53,99 @@ struct Camera {
   }
 };
 
+constexpr double kDefaultBeadWidth = 0.45;  // mm, when the slice has no width marker
+
+bool Drawn(const ToolpathMove& m, const PaintSteps& steps, std::size_t k) {
+  return steps.cumulative[k + 1] > steps.cumulative[k] && m.feature != Feature::kSkirt &&
+         m.feature != Feature::kWipeTower && m.feature != Feature::kCustom;
+}
+
+double Length(const ToolpathMove& m) {
+  return std::hypot(m.to[0] - m.from[0], m.to[1] - m.from[1], m.to[2] - m.from[2]);
+}
+
+double BeadWidth(const ToolpathMove& m) { return m.width > 0 ? m.width : kDefaultBeadWidth; }
+
+// The drawn moves' half-pixel sample count and widest bead.
+struct SampleCount {
+  double samples = 0, widest = kDefaultBeadWidth;
+};
+
+SampleCount CountSamples(const Toolpath& path, const PaintSteps& steps, double step_mm) {
+  SampleCount c;
+  for (std::size_t k = 0; k < path.moves.size(); ++k) {
+    const ToolpathMove& m = path.moves[k];
+    if (!Drawn(m, steps, k)) continue;
+    c.samples += std::max(1.0, std::ceil(Length(m) / step_mm));
+    c.widest = std::max(c.widest, BeadWidth(m));
+  }
+  return c;
+}
+
+// The z-buffer of one view: the nearest step at every pixel.
+void Splat(const Toolpath& path, const PaintSteps& steps, const Camera& cam, double widest,
+           std::vector<float>& depth, std::vector<std::int64_t>& step_at) {
+  const int panel = cam.size;
+  const double step_mm = 0.5 / cam.scale;
+  const SampleCount count = CountSamples(path, steps, step_mm);
+  const double side = std::min<double>(panel, 2 * std::lround(0.5 * widest * cam.scale) + 1);
+  // Samples sit at (j + 0.5) thin along the line of every move's exact samples in file order
+  // (thin 1: each move's own (s + 0.5) / samples).
+  const double thin = std::max(1.0, count.samples * side * side / kMaxPreviewWrites);
+  double before = 0;  // exact samples of the drawn moves before this one
+  for (std::size_t k = 0; k < path.moves.size(); ++k) {
+    const ToolpathMove& m = path.moves[k];
+    if (!Drawn(m, steps, k)) continue;
+    const double a = steps.cumulative[k], b = steps.cumulative[k + 1];
+    const double samples = std::max(1.0, std::ceil(Length(m) / step_mm));
+    const int half = static_cast<int>(std::lround(0.5 * BeadWidth(m) * cam.scale));
+    const auto first = static_cast<std::int64_t>(std::ceil(before / thin - 0.5));
+    const auto last = static_cast<std::int64_t>(std::ceil((before + samples) / thin - 0.5));
+    for (std::int64_t j = first; j < last; ++j) {
+      const double f = ((static_cast<double>(j) + 0.5) * thin - before) / samples;
+      const double vol = a + f * (b - a);
+      const auto t = std::min<std::int64_t>(static_cast<std::int64_t>(vol / steps.step_volume),
+                                            steps.count - 1);
+      const Vec p{m.from[0] + f * (m.to[0] - m.from[0]), m.from[1] + f * (m.to[1] - m.from[1]),
+                  m.from[2] + f * (m.to[2] - m.from[2])};
+      const Vec q = cam.Project(p);
+      if (!(q[0] > -panel && q[0] < 2.0 * panel && q[1] > -panel && q[1] < 2.0 * panel)) continue;
+      const int cx = static_cast<int>(q[0]), cy = static_cast<int>(q[1]);
+      for (int y = std::max(0, cy - half); y <= std::min(panel - 1, cy + half); ++y)
+        for (int x = std::max(0, cx - half); x <= std::min(panel - 1, cx + half); ++x) {
+          const std::size_t i = static_cast<std::size_t>(y) * panel + x;
+          if (q[2] < depth[i]) {
+            depth[i] = static_cast<float>(q[2]);
+            step_at[i] = t;
+          }
+        }
+    }
+    before += samples;
+  }
+}
+
 }  // namespace
 
 Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
                     const std::vector<std::array<double, 3>>& views,
                     const std::vector<const std::vector<float>*>& colors, int panel) {
+  if (panel < kMinPreviewPanel || panel > kMaxPreviewPanel)
+    throw Error(fmt::format("preview: a panel of {} px is outside [{}, {}]", panel,
+                            kMinPreviewPanel, kMaxPreviewPanel));
   Image img;
   img.width = panel * static_cast<int>(colors.size());
   img.height = panel * static_cast<int>(views.size());
   img.rgb.assign(img.Pixels() * 3, 255);
   std::vector<float> depth(static_cast<std::size_t>(panel) * panel);
   std::vector<std::int64_t> step_at(depth.size());
+  double widest = kDefaultBeadWidth;
+  for (std::size_t k = 0; k < path.moves.size(); ++k)
+    if (Drawn(path.moves[k], steps, k)) widest = std::max(widest, BeadWidth(path.moves[k]));
   for (std::size_t v = 0; v < views.size(); ++v) {
-    const Camera cam(views[v], steps.box, panel);
+    const Camera cam(views[v], steps.box, panel, 0.5 * widest);
     std::fill(depth.begin(), depth.end(), std::numeric_limits<float>::infinity());
     std::fill(step_at.begin(), step_at.end(), -1);
-    const double step_mm = 0.5 / cam.scale;
-    for (std::size_t k = 0; k < path.moves.size(); ++k) {
-      const ToolpathMove& m = path.moves[k];
-      const double a = steps.cumulative[k], b = steps.cumulative[k + 1];
-      if (!(b > a) || m.feature == Feature::kSkirt || m.feature == Feature::kWipeTower ||
-          m.feature == Feature::kCustom)
-        continue;
-      const double len = std::hypot(m.to[0] - m.from[0], m.to[1] - m.from[1], m.to[2] - m.from[2]);
-      const int samples = std::max(1, static_cast<int>(std::ceil(len / step_mm)));
-      const double width = m.width > 0 ? m.width : 0.45;
-      const int half = std::max(0, static_cast<int>(std::lround(0.5 * width * cam.scale)));
-      for (int s = 0; s < samples; ++s) {
-        const double f = (s + 0.5) / samples;
-        const double vol = a + f * (b - a);
-        const auto t = std::min<std::int64_t>(static_cast<std::int64_t>(vol / steps.step_volume),
-                                              steps.count - 1);
-        const Vec p{m.from[0] + f * (m.to[0] - m.from[0]), m.from[1] + f * (m.to[1] - m.from[1]),
-                    m.from[2] + f * (m.to[2] - m.from[2])};
-        const Vec q = cam.Project(p);
-        const int cx = static_cast<int>(q[0]), cy = static_cast<int>(q[1]);
-        for (int y = cy - half; y <= cy + half; ++y)
-          for (int x = cx - half; x <= cx + half; ++x) {
-            if (x < 0 || y < 0 || x >= panel || y >= panel) continue;
-            const std::size_t i = static_cast<std::size_t>(y) * panel + x;
-            if (q[2] < depth[i]) {
-              depth[i] = static_cast<float>(q[2]);
-              step_at[i] = t;
-            }
-          }
-      }
-    }
+    Splat(path, steps, cam, widest, depth, step_at);
     for (std::size_t c = 0; c < colors.size(); ++c)
       for (int y = 0; y < panel; ++y)
         for (int x = 0; x < panel; ++x) {

@@ -7,6 +7,14 @@
 // nearest wins. The picture is a grid: one row per view (the colour source's direction, then an
 // oblique view from the front-left and above), one column per colouring (target left, deposit
 // right), each panel `panel` pixels square over a white background.
+//
+// Bounded work. The camera frames the object's box, at least as wide as its widest bead (a blob
+// extruded on one spot, or a 1 um line, is not magnified without end), splats are clipped to the
+// panel, and a view draws at most kMaxPreviewWrites pixels: when the half-pixel samples of every
+// bead, each its full splat, would write more (a file of very thin layers, hundreds of thousands
+// of them, or beads as wide as the object), the samples are thinned evenly along the toolpath to
+// fit, so the picture is coarser but the time bounded. Below the budget the samples are exactly
+// those above.
 #pragma once
 #include <array>
 #include <vector>
@@ -17,7 +25,11 @@
 
 namespace fusedep {
 
-// `colors` holds, per colouring, T x 3 sRGB values in [0, 1] (one row per step).
+inline constexpr int kMinPreviewPanel = 32, kMaxPreviewPanel = 2048;  // px a side
+inline constexpr double kMaxPreviewWrites = 1 << 27;  // pixels written per view (~0.3 s)
+
+// `colors` holds, per colouring, T x 3 sRGB values in [0, 1] (one row per step). Throws Error for
+// a panel outside [kMinPreviewPanel, kMaxPreviewPanel].
 Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
                     const std::vector<std::array<double, 3>>& views,
                     const std::vector<const std::vector<float>*>& colors, int panel);

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "paint/nozzle_units.h"
 #include "util/error.h"
 
 namespace fusedep {
@@ -71,12 +72,10 @@ PaintSteps Resample(const Toolpath& path, double filament_area, double step_volu
   s.box = ObjectBox(path);
   s.cumulative = CumulativeVolume(path, filament_area);
   const double total = s.cumulative.back();
-  const double count = std::ceil(total / step_volume);
-  if (count > static_cast<double>(kMaxPaintSteps))
-    throw Error(fmt::format(
-        "paint: {:.0f} mm^3 in steps of {:.4g} mm^3 is more than {} steps; use larger steps", total,
-        step_volume, kMaxPaintSteps));
-  s.count = std::max<std::int64_t>(1, static_cast<std::int64_t>(count));
+  s.count = CheckedStepCount(total, step_volume, "paint",
+                             "use a larger --step-volume (it is rounded to a whole fraction of "
+                             "the nozzle's dead volume, so a nozzle with a tiny dead volume "
+                             "needs a dead volume of 0 or a larger one)");
   const auto t_count = static_cast<std::size_t>(s.count);
   s.weight.assign(t_count, 0.0f);
   s.linear_rgb.assign(t_count * 3, 0.0f);

@@ -24,8 +24,6 @@
 
 namespace fusedep {
 
-inline constexpr std::int64_t kMaxPaintSteps = 50'000'000;
-
 // The moves' deposited volumes in file order as a cumulative line: start[k] is the volume before
 // move k (every move, travel included, so that start has moves + 1 entries).
 std::vector<double> CumulativeVolume(const Toolpath& path, double filament_area);
@@ -53,7 +51,9 @@ struct PaintSteps {
 // tower and custom code (all of them when that leaves nothing). Throws Error for no deposit.
 Box ObjectBox(const Toolpath& path);
 
-// Resamples. Throws Error when the toolpath deposits nothing or needs more than kMaxPaintSteps.
+// Resamples. Throws Error when the toolpath deposits nothing or needs more than kMaxVolumeSteps
+// steps (paint/nozzle_units.h; checked after the step's conversions, before anything is
+// allocated for the steps).
 // `progress` (may be empty) gets the fraction of the moves done.
 PaintSteps Resample(const Toolpath& path, double filament_area, double step_volume,
                     const Visibility& visibility, const ColorSource& source,
