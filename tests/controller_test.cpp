@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <numbers>
 #include <random>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -204,8 +205,8 @@ TEST_F(ControllerTest, PlanRejectsIncompleteJobsAndBrokenOutput) {
   Job bad_nozzle = s->job;
   bad_nozzle.nozzle.xi = 1.5;
   EXPECT_THROW(MakeController("delay")->Plan(bad_nozzle), Error);
-  Short broken;
-  EXPECT_THROW(broken.Plan(s->job), Error);  // the contract is checked for every controller
+  Short broken;  // the contract is checked for every controller; breaking it is a bug
+  EXPECT_THROW(broken.Plan(s->job), std::logic_error);
   // The command checker itself.
   Mixtures u = s->job.inverse;
   EXPECT_NO_THROW(ValidateCommands(s->job, u));
@@ -218,6 +219,50 @@ TEST_F(ControllerTest, PlanRejectsIncompleteJobsAndBrokenOutput) {
   u = s->job.inverse;
   u.w[0] = NAN;
   EXPECT_THROW(ValidateCommands(s->job, u), Error);
+}
+
+// A planner's result scaled by `factor` (its rows then sum to `factor`).
+class Scaled : public Controller {
+ public:
+  explicit Scaled(double factor) : factor_(factor) {}
+  std::string name() const override { return "test-scaled"; }
+
+ protected:
+  Mixtures DoPlan(const Job& job, const ControllerProgressFn&) override {
+    Mixtures u = job.inverse;
+    for (double& w : u.w) w *= factor_;
+    return u;
+  }
+
+ private:
+  double factor_;
+};
+
+// `paint --step-volume 0.0005` stopped with "error: commands: step 352616 sums to
+// 1.000000001728822, not 1": a planner's rounding (a deadbeat divided by a xi of 1e-4) shown as
+// the user's error. Rounding is put back on the simplex; a real departure is an internal error.
+TEST_F(ControllerTest, PlanRoundsArithmeticDriftAndCallsABrokenContractABug) {
+  auto s = Sample("coffee", 24);
+  Scaled drift(1.000000001728822);
+  const Mixtures u = drift.Plan(s->job);
+  for (std::size_t t = 0; t < u.rows(); ++t) {
+    double sum = 0;
+    for (int i = 0; i < u.materials; ++i) sum += u.row(t)[i];
+    ASSERT_NEAR(sum, 1.0, 1e-15) << t;
+    for (int i = 0; i < u.materials; ++i)  // the mix itself is unchanged to 2e-9
+      EXPECT_NEAR(u.row(t)[i], s->job.inverse.row(t)[i], 2e-9);
+  }
+  Scaled within(1 + 5e-10);  // inside ValidateCommands' tolerance: left exactly as planned
+  EXPECT_EQ(within.Plan(s->job).w[3], s->job.inverse.w[3] * (1 + 5e-10));
+  Scaled off(1.01);
+  EXPECT_THROW(off.Plan(s->job), std::logic_error);
+  try {
+    off.Plan(s->job);
+  } catch (const Error&) {
+    ADD_FAILURE() << "a planner's broken contract is reported as the user's error";
+  } catch (const std::logic_error& e) {
+    EXPECT_NE(std::string(e.what()).find("planner 'test-scaled'"), std::string::npos) << e.what();
+  }
 }
 
 TEST_F(ControllerTest, EveryControllerReturnsTRowsOnTheSimplex) {

@@ -9,6 +9,7 @@
 #include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <stdexcept>
 
 #include "control/optimal.h"
 #include "control/sublayer_planner.h"
@@ -134,10 +135,36 @@ void ValidateCommands(const Job& job, const Mixtures& u, double tolerance) {
   }
 }
 
+void RoundPlanOntoSimplex(Mixtures& u, double tolerance) {
+  const auto n = static_cast<std::size_t>(u.materials);
+  if (n == 0) return;
+  for (std::size_t t = 0; t < u.rows(); ++t) {
+    double* w = &u.w[t * n];
+    double sum = 0, least = 0;
+    bool finite = true;
+    for (std::size_t i = 0; i < n; ++i) {
+      finite = finite && std::isfinite(w[i]);
+      sum += w[i];
+      least = std::min(least, w[i]);
+    }
+    const bool off = std::abs(sum - 1.0) > tolerance || least < -tolerance;
+    if (!finite || !off || std::abs(sum - 1.0) > kPlanRounding || least < -kPlanRounding) continue;
+    sum = 0;
+    for (std::size_t i = 0; i < n; ++i) sum += (w[i] = std::max(w[i], 0.0));
+    for (std::size_t i = 0; i < n; ++i) w[i] /= sum;
+  }
+}
+
 Mixtures Controller::Plan(const Job& job, const ControllerProgressFn& progress) {
   Validate(job);
   Mixtures u = DoPlan(job, progress);
-  ValidateCommands(job, u);
+  RoundPlanOntoSimplex(u);
+  try {
+    ValidateCommands(job, u);
+  } catch (const Error& e) {  // the planner broke its contract: a bug, not the user's input
+    throw std::logic_error(
+        fmt::format("planner '{}' returned commands off the simplex: {}", name(), e.what()));
+  }
   return u;
 }
 

@@ -66,6 +66,13 @@ void Validate(const Job& job);
 // job.materials() values, each finite, >= -tolerance and summing to 1 within tolerance.
 void ValidateCommands(const Job& job, const Mixtures& u, double tolerance = 1e-9);
 
+// How far a planner's row may be off the simplex by its arithmetic alone (a deadbeat divided by a
+// small xi leaves a row's sum a few 1e-9 from 1 after 10^5 steps): Controller::Plan puts such a
+// row back on it (negative fractions to 0, then divided by the sum). A row off by more than
+// `tolerance` but within kPlanRounding is rounded; rows within `tolerance` are left as they are.
+inline constexpr double kPlanRounding = 1e-6;
+void RoundPlanOntoSimplex(Mixtures& u, double tolerance = 1e-9);
+
 // The job naive and delay plan: where a step has weight 0, its target and inverse are those of
 // the next step that counts (of the last one that counts, past the end), so a hidden step
 // prepares the next visible one. Returns false and leaves `out` alone when no weight is 0.
@@ -169,8 +176,11 @@ class Planner {
 
 class Controller : public Planner {
  public:
-  // Plans the commands for a job: validates it, runs the controller and checks that the result
-  // has T rows on the simplex (ValidateCommands), so every controller keeps the contract.
+  // Plans the commands for a job: validates it, runs the controller, rounds rows that its
+  // arithmetic left a little off the simplex (RoundPlanOntoSimplex) and checks that the result
+  // has T rows on the simplex (ValidateCommands), so every controller keeps the contract. A
+  // result that breaks it is a bug of the planner: std::logic_error (an internal error, exit
+  // status 2), never Error (the user's input).
   Mixtures Plan(const Job& job, const ControllerProgressFn& progress = {});
   // Plan, with the controller's warnings for this job.
   PrintPlan PlanPrint(const PlanInput& input) override;
