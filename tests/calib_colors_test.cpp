@@ -229,6 +229,27 @@ TEST(SwatchCsv, ErrorsNameTheRowAndColumn) {
   EXPECT_NEAR(ok.swatches[0].fractions[0] + ok.swatches[0].fractions[1], 1.0, 1e-15);
 }
 
+// Messages quoted the file's bytes as they were: a quoted line break split the message in two, a
+// NUL cut it short, a CR-only or binary file put raw control bytes on the terminal.
+TEST(SwatchCsv, MessagesAreOneLineWhateverTheBytes) {
+  const std::string h = "L,a,b,cyan,magenta\n";
+  const std::string newline = ErrorOf(h + "\"5\n0\",0,0,1,0\n");
+  EXPECT_NE(newline.find("column 'L': '5\\n0' is not a number"), std::string::npos) << newline;
+  const std::string nul = ErrorOf(h + std::string("50\0,0,0,1,0\n", 12));
+  EXPECT_NE(nul.find("'50\\0' is not a number"), std::string::npos) << nul;
+  const std::string cr = ErrorOf("L,a,b,cyan,magenta\r50,0,0,1,0\r");
+  EXPECT_NE(cr.find("line 1: a carriage return without a line feed"), std::string::npos) << cr;
+  const std::string binary = ErrorOf(std::string("\x89PNG\x1a\n\x1b[31m\xff\xfe", 13));
+  EXPECT_NE(binary.find("\\x89PNG\\x1a"), std::string::npos) << binary;
+  EXPECT_NE(ErrorOf("L,a,b,cy\x1b[2Jan\n").find("'cy\\x1b[2Jan': unknown material"),
+            std::string::npos);
+  for (const std::string& e : {newline, nul, cr, binary})
+    for (const char c : e) EXPECT_FALSE(static_cast<unsigned char>(c) < 0x20 || c == 0x7f) << e;
+  // UTF-8 stays as it is.
+  EXPECT_NE(ErrorOf(h + "50,0,0,\xc2\xbd,0\n").find("'\xc2\xbd' is not a number"),
+            std::string::npos);
+}
+
 TEST(SwatchCsv, TemplateReadsBackAsTheChartsMixtures) {
   const std::vector<std::vector<double>> mixtures = ChartMixtures(3, true);
   std::string csv = SwatchCsvTemplate({"cyan", "magenta", "yellow"}, mixtures);

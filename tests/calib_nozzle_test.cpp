@@ -4,8 +4,10 @@
 // perspective, a colour cast, a mirror), and the errors for scans that cannot be registered.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <opencv2/aruco.hpp>
 #include <opencv2/imgproc.hpp>
@@ -383,6 +385,107 @@ TEST(CalibNozzle, LayoutFileRoundTrips) {
   bad = j;
   bad["markers"][0]["corners"].erase(0);
   EXPECT_THROW(PlateLayoutFromJson(bad, "layout"), Error);
+}
+
+// --- bounds: every plate and layout finishes, in bounded time and memory ------------------------
+
+std::string PlateError(const PlateOptions& o) {
+  try {
+    MakeNozzlePlate(Printer(), Cmykw(), o);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// Each of these hung (a walk along the plate whose step boundary fell a rounding error behind it
+// at metres of bead, making pieces of negative length) or ran out of memory; each runs in a child
+// process that an alarm ends after 20 s, so a regression fails instead of hanging the suite.
+TEST(CalibNozzleBounds, SlowNozzlePlatesRenderTheirPreview) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  for (const double lag : {60.0, 79.0, 120.0, 200.0}) {
+    EXPECT_EXIT(
+        {
+          ::alarm(20);
+          PlateOptions o;
+          o.lag_volume = lag;  // the default plate otherwise, as `calibrate plate --lag-volume`
+          const PlateLayout layout = MakeNozzlePlate(Printer(), Cmykw(), o);
+          const Image preview = RenderPlateScan(layout, Cmykw(), VolumeNozzle{}, 50);
+          std::exit(preview.width > 0 ? 0 : 3);
+        },
+        ::testing::ExitedWithCode(0), "")
+        << "lag volume " << lag;
+  }
+}
+
+TEST(CalibNozzleBounds, PlateSizeIsCheckedBeforeItIsLaidOut) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  PlateOptions fine;
+  fine.bead_width = 0.0001;  // segments of 38 / (0.0001 x 0.3) = 1.3e6 mm of bead
+  PlateOptions flat;
+  flat.layer_height = 1e-9;  // 4.8e10 mm a segment: the row count overflowed an int
+  for (const PlateOptions& o : {fine, flat})
+    EXPECT_EXIT(
+        {
+          ::alarm(20);
+          const std::string e = PlateError(o);
+          std::exit(e.find("would hold") != std::string::npos &&
+                            e.find("--bead-width") != std::string::npos
+                        ? 0
+                        : 3);
+        },
+        ::testing::ExitedWithCode(0), "");
+  EXPECT_EQ(PlateError(PlateOptions{}), "");  // the default plate is well inside
+}
+
+// A dead volume of 1e-6 mm^3 made every step 1e-6 mm^3 (StepVolume makes the dead volume a whole
+// number of steps): 3.7e9 steps for the default plate. The step bound holds after that rounding.
+TEST(CalibNozzleBounds, ATinyDeadVolumeIsAnErrorNotGigabytes) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  for (const double dead : {1e-6, 1e-300})
+    EXPECT_EXIT(
+        {
+          ::alarm(20);
+          try {
+            SimulatePlate(Layout(), VolumeNozzle{"", 5.0, dead, {}}, 0.25);
+          } catch (const Error& e) {
+            std::exit(std::string(e.what()).find("more than the 4000000") != std::string::npos ? 0
+                                                                                               : 3);
+          }
+          std::exit(4);
+        },
+        ::testing::ExitedWithCode(0), "")
+        << dead;
+  // A dead volume of 0 steps at the wanted size; one of 8 mm^3 at a whole fraction of it.
+  EXPECT_NO_THROW(SimulatePlate(Layout(), VolumeNozzle{"", 5.0, 0.0, {}}, 0.25));
+}
+
+// A layout whose bead was edited no longer says where the plate's volumes are: its fit came out
+// as nonsense (mixing volume 4.75e-05 mm^3, RMS 2.82 in fractions of [0, 1]) and its render ran
+// out of memory. A layout must agree with itself and stay within the plate's bounds.
+TEST(CalibNozzleBounds, EditedLayoutsAreRefused) {
+  const nlohmann::json j = PlateLayoutToJson(Layout());
+  auto error = [](const nlohmann::json& bad) {
+    try {
+      PlateLayoutFromJson(bad, "layout.json");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  nlohmann::json bad = j;
+  bad["layer_height"] = 1e-9;
+  EXPECT_NE(error(bad).find("do not agree with the layout's lag_volume"), std::string::npos)
+      << error(bad);
+  bad["layer_height"] = 1e5;
+  EXPECT_NE(error(bad).find("at most 5"), std::string::npos) << error(bad);
+  bad = j;
+  bad["layer_height"] = j["layer_height"].get<double>() * 2;  // within the bounds, not agreeing
+  EXPECT_NE(error(bad).find("do not agree"), std::string::npos) << error(bad);
+  bad = j;
+  for (int k = 0; k < 5000; ++k) bad["lines"].push_back(j["lines"][0]);
+  EXPECT_NE(error(bad).find("two test lines"), std::string::npos) << error(bad);
+  EXPECT_EQ(error(j), "");
 }
 
 TEST(CalibNozzle, BadPairsAreErrors) {

@@ -11,6 +11,7 @@
 #include <numeric>
 #include <random>
 
+#include "calib/solver_log.h"
 #include "color/delta_e.h"
 #include "color/kubelka_munk.h"
 #include "util/error.h"
@@ -100,11 +101,14 @@ int ReferenceMaterial(const Materials& start, const std::vector<Swatch>& swatche
 void CheckColorFitOptions(const ColorFitOptions& o) {
   if (o.loss != "soft_l1" && o.loss != "huber" && o.loss != "cauchy" && o.loss != "none")
     throw Error(fmt::format("unknown loss '{}' (valid: soft_l1, huber, cauchy, none)", o.loss));
-  if (!(o.loss_scale > 0) || !std::isfinite(o.loss_scale))
-    throw Error(fmt::format("the loss scale must be a finite number > 0, not {}", o.loss_scale));
-  if (o.max_iterations < 1 || o.max_iterations > 100000)
-    throw Error(fmt::format("iterations must be in [1, 100000], not {}", o.max_iterations));
-  if (o.threads < 1) throw Error(fmt::format("threads must be >= 1, not {}", o.threads));
+  if (!(o.loss_scale > 0 && o.loss_scale <= kMaxLossScale))
+    throw Error(fmt::format("the loss scale must be a number > 0 and at most {}, not {}",
+                            kMaxLossScale, o.loss_scale));
+  if (o.max_iterations < 1 || o.max_iterations > kMaxFitIterations)
+    throw Error(
+        fmt::format("iterations must be in [1, {}], not {}", kMaxFitIterations, o.max_iterations));
+  if (o.threads < 1 || o.threads > kMaxFitThreads)
+    throw Error(fmt::format("threads must be in [1, {}], not {}", kMaxFitThreads, o.threads));
 }
 
 ColorFit FitMaterials(const Materials& start, const std::vector<Swatch>& swatches,
@@ -161,6 +165,7 @@ ColorFit FitMaterials(const Materials& start, const std::vector<Swatch>& swatche
   so.function_tolerance = 1e-7;
   so.parameter_tolerance = 1e-8;
   ceres::Solver::Summary summary;
+  QuietSolverLog();
   ceres::Solve(so, &problem, &summary);
   if (!summary.IsSolutionUsable())
     throw Error(fmt::format("the colour fit failed: {}", summary.message));

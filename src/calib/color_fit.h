@@ -30,6 +30,11 @@
 
 namespace fusedep {
 
+// The bounds of the options (CheckColorFitOptions; the command line checks the same).
+inline constexpr double kMaxLossScale = 100;  // DeltaE2000: beyond any difference of two colours
+inline constexpr int kMaxFitIterations = 100000;
+inline constexpr int kMaxFitThreads = 1024;
+
 struct ColorFitOptions {
   std::string loss = "soft_l1";  // "soft_l1", "huber", "cauchy" or "none" (plain squares)
   double loss_scale = 2.0;       // DeltaE2000 at which the robust loss leaves the quadratic

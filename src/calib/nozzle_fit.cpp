@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "calib/scan_fit.h"
+#include "calib/solver_log.h"
 #include "util/error.h"
 #include "util/json.h"
 
@@ -124,6 +125,7 @@ ceres::Solver::Summary Solve(const std::vector<Point>& pts, bool ramp, double la
   options.num_threads = 1;
   options.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
+  QuietSolverLog();
   ceres::Solve(options, &problem, &summary);
   return summary;
 }

@@ -92,6 +92,19 @@ void CheckPositive(double v, const char* what, double most) {
     throw Error(fmt::format("{} is {}; it must be > 0 and at most {}", what, v, most));
 }
 
+// The plate's size, estimated from its dimensions before any point is laid out (the markers'
+// beads, a few metres at most, are left out): at most kMaxPlateBeadMm of bead and kMaxPlatePoints
+// path points, the bounds a layout is read back with. A fine bead or a large lag volume makes
+// every segment long (lag_volume / bead area mm of bead), which is what overflows.
+void CheckPlateSize(double bead_mm, double points, double lag_volume, double w, double h) {
+  if (bead_mm <= kMaxPlateBeadMm && points <= static_cast<double>(kMaxPlatePoints)) return;
+  throw Error(fmt::format(
+      "the test plate would hold {:.3g} m of bead in {:.3g} path points (at most {:g} m and {}): "
+      "its segments are the lag volume {:g} mm^3 over the bead's {:g} x {:g} mm; use a wider "
+      "--bead-width, a higher --layer-height or a smaller --lag-volume",
+      bead_mm / 1000, points, kMaxPlateBeadMm / 1000, kMaxPlatePoints, lag_volume, w, h));
+}
+
 // Moves every point of the layout by (dx, dy).
 void Shift(PlateLayout& p, double dx, double dy) {
   p.x0 += dx, p.x1 += dx, p.y0 += dy, p.y1 += dy;
@@ -210,11 +223,11 @@ PlateLayout MakeNozzlePlate(const PrinterDescription& printer, const Materials& 
   p.lag_volume =
       o.lag_volume > 0 ? o.lag_volume : 1.25 * (o.guess.dead_volume + 6 * o.guess.mixing_volume);
   p.reference_length = o.reference_length;
-  CheckPositive(p.bead_width, "the bead width (mm)", 10);
-  CheckPositive(p.layer_height, "the layer height (mm)", 5);
+  CheckPositive(p.bead_width, "the bead width (mm)", kMaxPlateBeadWidth);
+  CheckPositive(p.layer_height, "the layer height (mm)", kMaxPlateLayerHeight);
   CheckPositive(p.lag_volume, "the lag volume (mm^3)", kMaxNozzleVolume);
-  CheckPositive(o.row_length, "the row length (mm)", 1000);
-  CheckPositive(o.reference_length, "the reference length (mm)", 1000);
+  CheckPositive(o.row_length, "the row length (mm)", kMaxPlateRow);
+  CheckPositive(o.reference_length, "the reference length (mm)", kMaxPlateReference);
   std::vector<std::pair<int, int>> pairs = o.pairs;
   if (pairs.empty())
     for (int i = 0; i + 1 < materials.size(); ++i) pairs.push_back({i, i + 1});
@@ -228,13 +241,17 @@ PlateLayout MakeNozzlePlate(const PrinterDescription& printer, const Materials& 
   MarkerCells(p.dictionary, 0, &side);
   const double cell = p.marker_cell, marker = side * cell, quiet = 2 * cell;
   const double segment = p.lag_volume / p.BeadArea() + p.reference_length;
-  const int rows = static_cast<int>(std::ceil(3 * segment / (o.row_length + 2 * w)));
-  const double lanes = pairs.size() * ((rows - 1) * 2 * w + 5 * w) - 4 * w;
+  const double rows_d = std::ceil(3 * segment / (o.row_length + 2 * w));
+  const double lanes = pairs.size() * ((rows_d - 1) * 2 * w + 5 * w) - 4 * w;
   const double width = 4 * quiet + 2 * marker + o.row_length;
   const double height = std::ceil(std::max(lanes + 2 * quiet, 2 * marker + 3 * quiet) / w) * w;
   // The purge strips lie in front of the plate: rows of the plate's width, touching.
   const double purge_length = p.lag_volume / p.BeadArea() + p.reference_length;
-  const int purge_rows = static_cast<int>(std::ceil(purge_length / (width + w)));
+  const double purge_rows_d = std::ceil(purge_length / (width + w));
+  CheckPlateSize(pairs.size() * 3 * segment + 2 * purge_length + height / w * (width + w),
+                 pairs.size() * 2 * (rows_d + 1) + 4 * (purge_rows_d + 1) + 2 * (height / w + 1),
+                 p.lag_volume, w, h);
+  const int purge_rows = static_cast<int>(purge_rows_d);
   const double purge_height = purge_rows * w, gap = 2 * w;
   p.x0 = 0, p.x1 = width, p.y0 = 2 * (purge_height + gap), p.y1 = p.y0 + height;
   p.strokes.push_back({"purge: " + p.materials[p.lightest],

@@ -30,8 +30,17 @@
 //   dictionary (an OpenCV ArUco dictionary name), marker_cell, markers [{id, corners [[x, y] x4],
 //   cells [[x0, y0, x1, y1] ...] (the black cells)}], lines [{a, b, pair [names], stroke,
 //   length, start, end, steps [{at, from, to}], reference {a [[s0, s1] ...], b [[s0, s1]]}}],
-//   strokes [{section, z, path [[x, y] ...], mixes [{at, material}]}]. Bounds when read: 100 m of
-//   bead and 2^20 path points over all strokes; positions within 1e5 mm.
+//   strokes [{section, z, path [[x, y] ...], mixes [{at, material}]}].
+//
+// Bounds, the same for the plate made and the layout read, so that every plate written can be
+// read back and a layout cannot ask for more work than the largest plate: bead width in
+// (0, kMaxPlateBeadWidth] mm, layer height in (0, kMaxPlateLayerHeight] mm, lag volume in
+// (0, kMaxNozzleVolume] mm^3, at most kMaxPlateBeadMm mm of bead and kMaxPlatePoints path points
+// over all strokes (MakeNozzlePlate checks them from the plate's sizes before laying out a single
+// point), positions within kMaxPlateMm. A layout read must also agree with itself: each line has
+// its own stroke, of the line's length, with its steps at segment and 2 segment and its end at 3
+// segment, segment = lag_volume / (bead_width x layer_height) + reference_length (a layout whose
+// bead was edited no longer says where the plate's volumes are, and its fit would be nonsense).
 #pragma once
 #include <array>
 #include <nlohmann/json_fwd.hpp>
@@ -45,6 +54,14 @@
 #include "print/printer.h"
 
 namespace fusedep {
+
+inline constexpr double kMaxPlateBeadWidth = 10;   // mm
+inline constexpr double kMaxPlateLayerHeight = 5;  // mm
+inline constexpr double kMaxPlateBeadMm = 1.0e5;  // mm of bead over all strokes (the default: 15 m)
+inline constexpr std::size_t kMaxPlatePoints = std::size_t{1} << 20;  // path points, all strokes
+inline constexpr double kMaxPlateMm = 1.0e5;                          // |x|, |y| of any point
+inline constexpr double kMaxPlateReference = 1000;                    // mm of a pure window
+inline constexpr double kMaxPlateRow = 1000;                          // mm of a lane row
 
 struct PlatePoint {
   double x = 0, y = 0;  // mm, bed coordinates

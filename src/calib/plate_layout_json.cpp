@@ -16,9 +16,7 @@ namespace {
 
 constexpr const char* kFormat = "fusedep-nozzle-plate";
 constexpr std::int64_t kVersion = 1;
-constexpr double kMaxMm = 1.0e5;
-constexpr double kMaxBead = 1.0e5;  // mm of bead over all strokes (100 m; the default plate: 15 m)
-constexpr std::size_t kMaxPoints = 1u << 20;  // path points over all strokes
+constexpr double kMaxMm = kMaxPlateMm;
 
 nlohmann::json Point(PlatePoint p) { return nlohmann::json::array({p.x, p.y}); }
 
@@ -29,10 +27,10 @@ double Mm(const JsonField& f) {
   return v;
 }
 
-double Positive(const JsonField& f) {
+double Positive(const JsonField& f, double most = kMaxMm) {
   const double v = f.Number();
-  if (!std::isfinite(v) || v <= 0 || v > kMaxMm)
-    throw Error(fmt::format("{} is {}; it must be > 0 and at most {}", f.name(), v, kMaxMm));
+  if (!std::isfinite(v) || v <= 0 || v > most)
+    throw Error(fmt::format("{} is {}; it must be > 0 and at most {}", f.name(), v, most));
   return v;
 }
 
@@ -88,6 +86,17 @@ PlateLine ReadLine(const JsonField& f, const PlateLayout& l) {
       std::abs(stroke - line.length) > 1e-3 * line.length || line.reference_a.empty() ||
       line.reference_b.empty() || line.a == line.b)
     throw Error(fmt::format("{}: its steps, length, references or stroke do not agree", f.name()));
+  // The plate's volumes: its steps lie at segment and 2 segment, its end at 3 segment.
+  const double segment = l.lag_volume / l.BeadArea() + l.reference_length;
+  const double tolerance = 1e-6 * segment;
+  if (std::abs(line.step_ab - segment) > tolerance ||
+      std::abs(line.step_ba - 2 * segment) > tolerance ||
+      std::abs(line.length - 3 * segment) > tolerance)
+    throw Error(fmt::format(
+        "{}: its steps at {:.6g} and {:.6g} mm and its length {:.6g} mm do not agree with the "
+        "layout's lag_volume / (bead_width x layer_height) + reference_length = {:.6g} mm a "
+        "segment; the layout was edited (write it again with fusedep calibrate plate)",
+        f.name(), line.step_ab, line.step_ba, line.length, segment));
   return line;
 }
 
@@ -156,10 +165,10 @@ PlateLayout PlateLayoutFromJson(const nlohmann::json& json, const std::string& s
   if (f["materials_file"].present()) l.materials_file = f["materials_file"].String();
   l.lightest = MaterialIndex(f["lightest"], l.materials.size());
   l.darkest = MaterialIndex(f["darkest"], l.materials.size());
-  l.bead_width = Positive(f["bead_width"]);
-  l.layer_height = Positive(f["layer_height"]);
-  l.lag_volume = Positive(f["lag_volume"]);
-  l.reference_length = Positive(f["reference_length"]);
+  l.bead_width = Positive(f["bead_width"], kMaxPlateBeadWidth);
+  l.layer_height = Positive(f["layer_height"], kMaxPlateLayerHeight);
+  l.lag_volume = Positive(f["lag_volume"], kMaxNozzleVolume);
+  l.reference_length = Positive(f["reference_length"], kMaxPlateReference);
   const JsonField plate = f["plate"];
   l.x0 = Mm(plate["x0"]), l.y0 = Mm(plate["y0"]), l.x1 = Mm(plate["x1"]), l.y1 = Mm(plate["y1"]);
   l.dictionary = f["dictionary"].String();
@@ -187,11 +196,20 @@ PlateLayout PlateLayoutFromJson(const nlohmann::json& json, const std::string& s
     l.strokes.push_back(ReadStroke(f["strokes"][i], l.materials.size()));
     bead += l.strokes.back().Length();
     points += l.strokes.back().path.size();
-    if (bead > kMaxBead || points > kMaxPoints)
+    if (bead > kMaxPlateBeadMm || points > kMaxPlatePoints)
       throw Error(fmt::format("{}: the strokes hold more than {} points or {} m of bead", source,
-                              kMaxPoints, kMaxBead / 1000));
+                              kMaxPlatePoints, kMaxPlateBeadMm / 1000));
   }
-  for (std::size_t i = 0; i < f["lines"].size(); ++i) l.lines.push_back(ReadLine(f["lines"][i], l));
+  std::vector<bool> stroke_used(l.strokes.size(), false);
+  for (std::size_t i = 0; i < f["lines"].size(); ++i) {
+    l.lines.push_back(ReadLine(f["lines"][i], l));
+    const auto stroke = static_cast<std::size_t>(l.lines.back().stroke);
+    if (stroke_used[stroke])
+      throw Error(
+          fmt::format("{}: stroke {} is the stroke of two test lines; each line has its own",
+                      f["lines"][i].name(), stroke));
+    stroke_used[stroke] = true;
+  }
   if (l.lines.empty()) throw Error(fmt::format("{}: the layout has no test lines", source));
   return l;
 }

@@ -16,7 +16,7 @@ namespace fusedep {
 
 namespace {
 
-constexpr int kTopLayers = 2;  // layers seen by the colorimeter; the ones below flush the nozzle
+constexpr int kTopLayers = kSwatchTopLayers;
 
 std::string Mm(double v) { return fmt::format("{:.3f}", v); }
 std::string Filament(double v) { return fmt::format("{:.6f}", v); }
@@ -93,14 +93,17 @@ class ChartWriter {
 }  // namespace
 
 void CheckSwatchChartOptions(const SwatchChartOptions& o) {
-  if (!(o.size >= 2 && o.size <= 200))
-    throw Error(fmt::format("swatch size {} mm is outside [2, 200]", o.size));
-  if (!(o.gap >= 0 && o.gap <= 100))
-    throw Error(fmt::format("swatch gap {} mm is outside [0, 100]", o.gap));
-  if (o.layers < kTopLayers + 1 || o.layers > 100)
-    throw Error(fmt::format("swatch layers {} is outside [{}, 100]", o.layers, kTopLayers + 1));
-  if (o.columns < 0 || o.columns > 1000)
-    throw Error(fmt::format("columns {} is outside [0 (automatic), 1000]", o.columns));
+  if (!(o.size >= kMinSwatchSize && o.size <= kMaxSwatchSize))
+    throw Error(fmt::format("swatch size {} mm is outside [{}, {}]", o.size, kMinSwatchSize,
+                            kMaxSwatchSize));
+  if (!(o.gap >= 0 && o.gap <= kMaxSwatchGap))
+    throw Error(fmt::format("swatch gap {} mm is outside [0, {}]", o.gap, kMaxSwatchGap));
+  if (o.layers < kTopLayers + 1 || o.layers > kMaxSwatchLayers)
+    throw Error(fmt::format("swatch layers {} is outside [{}, {}]", o.layers, kTopLayers + 1,
+                            kMaxSwatchLayers));
+  if (o.columns < 0 || o.columns > kMaxSwatchColumns)
+    throw Error(
+        fmt::format("columns {} is outside [0 (automatic), {}]", o.columns, kMaxSwatchColumns));
   if (!std::isfinite(o.mixing_volume) || !std::isfinite(o.dead_volume))
     throw Error("the nozzle's volumes must be finite");
 }

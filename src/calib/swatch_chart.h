@@ -28,6 +28,13 @@
 
 namespace fusedep {
 
+// The bounds of the options (CheckSwatchChartOptions; the command line checks the same).
+inline constexpr double kMinSwatchSize = 2, kMaxSwatchSize = 200;  // mm
+inline constexpr double kMaxSwatchGap = 100;                       // mm
+inline constexpr int kSwatchTopLayers = 2;  // seen by the colorimeter; those below flush the nozzle
+inline constexpr int kMaxSwatchLayers = 100;
+inline constexpr int kMaxSwatchColumns = 1000;
+
 struct SwatchChartOptions {
   double size = 20.0;  // mm: side of a square (a colorimeter's aperture is 4-15 mm across)
   double gap = 5.0;    // mm between squares

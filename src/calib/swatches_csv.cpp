@@ -9,6 +9,7 @@
 
 #include "util/error.h"
 #include "util/files.h"
+#include "util/text.h"
 
 namespace fusedep {
 
@@ -27,7 +28,7 @@ struct Where {
   const std::string& origin;
   int row, line;
   std::string At(const std::string& column) const {
-    return fmt::format("{}: row {} (line {}), column '{}'", origin, row, line, column);
+    return fmt::format("{}: row {} (line {}), column '{}'", origin, row, line, Printable(column));
   }
 };
 
@@ -42,10 +43,11 @@ double ReadNumber(std::string_view raw, const Where& where, const std::string& c
   const char* first = s.data() + (s.front() == '+' ? 1 : 0);
   const auto [end, ec] = std::from_chars(first, s.data() + s.size(), v);
   if (ec == std::errc::result_out_of_range)
-    throw Error(fmt::format("{}: '{}' is out of range", where.At(column), s));
+    throw Error(fmt::format("{}: '{}' is out of range", where.At(column), Printable(s)));
   if (ec != std::errc() || end != s.data() + s.size())
-    throw Error(fmt::format("{}: '{}' is not a number", where.At(column), s));
-  if (!std::isfinite(v)) throw Error(fmt::format("{}: '{}' is not finite", where.At(column), s));
+    throw Error(fmt::format("{}: '{}' is not a number", where.At(column), Printable(s)));
+  if (!std::isfinite(v))
+    throw Error(fmt::format("{}: '{}' is not finite", where.At(column), Printable(s)));
   return v;
 }
 
@@ -57,18 +59,19 @@ void ReadHeader(SwatchSet& set, const CsvRecord& header, const Materials& materi
   if (h.size() < 4 || h[0] != "L" || h[1] != "a" || h[2] != "b")
     throw Error(fmt::format(
         "{}: line {}: the header must be L,a,b followed by one column per material (has '{}')",
-        origin, header.line, fmt::join(h, ",")));
+        origin, header.line, Printable(fmt::format("{}", fmt::join(h, ",")), 80)));
   std::set<std::string> seen;
   for (std::size_t c = 3; c < h.size(); ++c) {
     const int m = materials.IndexOf(h[c]);
     if (m < 0)
-      throw Error(fmt::format(
-          "{}: line {}, column {} '{}': unknown material (the materials file "
-          "{} has {})",
-          origin, header.line, c + 1, h[c], materials.source, fmt::join(materials.Names(), ", ")));
+      throw Error(
+          fmt::format("{}: line {}, column {} '{}': unknown material (the materials file "
+                      "{} has {})",
+                      origin, header.line, c + 1, Printable(h[c]), materials.source,
+                      fmt::join(materials.Names(), ", ")));
     if (!seen.insert(h[c]).second)
       throw Error(fmt::format("{}: line {}, column {}: material '{}' named twice", origin,
-                              header.line, c + 1, h[c]));
+                              header.line, c + 1, Printable(h[c])));
     set.columns.push_back(h[c]);
     set.column_material.push_back(m);
   }
@@ -80,7 +83,7 @@ Swatch ReadSwatch(const SwatchSet& set, const CsvRecord& rec, int row, int mater
   if (rec.fields.size() != h.size()) {
     const std::string missing =
         rec.fields.size() < h.size()
-            ? fmt::format(" (column '{}' onwards missing)", h[rec.fields.size()])
+            ? fmt::format(" (column '{}' onwards missing)", Printable(h[rec.fields.size()]))
             : "";
     throw Error(fmt::format("{}: row {} (line {}): has {} fields, the header {}{}", set.source, row,
                             rec.line, rec.fields.size(), h.size(), missing));
@@ -93,8 +96,8 @@ Swatch ReadSwatch(const SwatchSet& set, const CsvRecord& rec, int row, int mater
     throw Error(fmt::format("{}: L* = {} is outside [0, 100]", where.At("L"), s.lab[0]));
   for (int c = 1; c < 3; ++c)
     if (std::abs(s.lab[c]) > kMaxLabAb)
-      throw Error(fmt::format("{}: {}* = {} is outside [-{}, {}]", where.At(h[c]), h[c], s.lab[c],
-                              kMaxLabAb, kMaxLabAb));
+      throw Error(fmt::format("{}: {}* = {} is outside [-{}, {}]", where.At(h[c]), Printable(h[c]),
+                              s.lab[c], kMaxLabAb, kMaxLabAb));
   s.fractions.assign(materials, 0.0);
   double sum = 0;
   for (std::size_t c = 3; c < h.size(); ++c) {
@@ -150,6 +153,11 @@ std::vector<CsvRecord> ParseCsvRecords(std::string_view text, const std::string&
       if (c == '\r') ++i;
       end_record();
       rec.line = ++line;
+    } else if (c == '\r') {
+      throw Error(fmt::format(
+          "{}: line {}: a carriage return without a line feed: lines must end in LF or CRLF "
+          "(save the file as CSV with Unix or Windows line ends)",
+          origin, line));
     } else if (after_quote && c != ' ' && c != '\t') {
       throw Error(fmt::format("{}: line {}: text after a closing quote", origin, line));
     } else if (c == '"' && Trim(field).empty()) {
