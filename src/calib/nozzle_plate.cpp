@@ -95,14 +95,21 @@ void CheckPositive(double v, const char* what, double most) {
 // The plate's size, estimated from its dimensions before any point is laid out (the markers'
 // beads, a few metres at most, are left out): at most kMaxPlateBeadMm of bead and kMaxPlatePoints
 // path points, the bounds a layout is read back with. A fine bead or a large lag volume makes
-// every segment long (lag_volume / bead area mm of bead), which is what overflows.
-void CheckPlateSize(double bead_mm, double points, double lag_volume, double w, double h) {
-  if (bead_mm <= kMaxPlateBeadMm && points <= static_cast<double>(kMaxPlatePoints)) return;
+// every segment long (lag_volume / bead area mm of bead), which is what overflows. `bed` is what
+// CheckFitsBed says of the plate's lower bound ("" when it fits): a plate too large in both ways
+// is told both.
+void CheckPlateSize(double bead_mm, double points, double lag_volume, double w, double h,
+                    const std::string& bed) {
+  if (bead_mm <= kMaxPlateBeadMm && points <= static_cast<double>(kMaxPlatePoints)) {
+    if (!bed.empty()) throw Error(bed);
+    return;
+  }
   throw Error(fmt::format(
-      "the test plate would hold {:.3g} m of bead in {:.3g} path points (at most {:g} m and {}): "
+      "the test plate would hold {:.3g} m of bead in {:.3g} path points (at most {:g} m and {}){}: "
       "its segments are the lag volume {:g} mm^3 over the bead's {:g} x {:g} mm; use a wider "
       "--bead-width, a higher --layer-height or a smaller --lag-volume",
-      bead_mm / 1000, points, kMaxPlateBeadMm / 1000, kMaxPlatePoints, lag_volume, w, h));
+      bead_mm / 1000, points, kMaxPlateBeadMm / 1000, kMaxPlatePoints,
+      bed.empty() ? "" : " and be larger than the bed", lag_volume, w, h));
 }
 
 // Moves every point of the layout by (dx, dy).
@@ -114,6 +121,18 @@ void Shift(PlateLayout& p, double dx, double dy) {
     for (PlatePoint& q : m.corners) q.x += dx, q.y += dy;
     for (auto& c : m.cells) c[0] += dx, c[2] += dx, c[1] += dy, c[3] += dy;
   }
+}
+
+// Why a plate of width x depth mm does not fit the printer's bed, or "" when it does (or the
+// printer has no bed size).
+std::string BedProblem(const PrinterDescription& printer, double width, double depth) {
+  if (!printer.bed_size) return "";
+  const auto [bx, by] = *printer.bed_size;
+  if (width <= bx && depth <= by) return "";
+  return fmt::format(
+      "the test plate is {:.1f} x {:.1f} mm, larger than the bed ({} x {} mm): use fewer "
+      "pairs, a shorter --row-length or a smaller --lag-volume",
+      width, depth, bx, by);
 }
 
 // Places the plate at the bed's centre (or the printer's origin) and checks it fits.
@@ -129,11 +148,8 @@ void Place(PlateLayout& p, const PrinterDescription& printer) {
   if (printer.bed_size) {
     const auto [bx, by] = *printer.bed_size;
     Shift(p, (bx - (hi_x - lo_x)) / 2 - lo_x, (by - (hi_y - lo_y)) / 2 - lo_y);
-    if (hi_x - lo_x > bx || hi_y - lo_y > by)
-      throw Error(fmt::format(
-          "the test plate is {:.1f} x {:.1f} mm, larger than the bed ({} x {} mm): use fewer "
-          "pairs, a shorter --row-length or a smaller --lag-volume",
-          hi_x - lo_x, hi_y - lo_y, bx, by));
+    if (const std::string bed = BedProblem(printer, hi_x - lo_x, hi_y - lo_y); !bed.empty())
+      throw Error(bed);
   } else {
     Shift(p, printer.origin[0] - lo_x, printer.origin[1] - lo_y);
   }
@@ -248,9 +264,10 @@ PlateLayout MakeNozzlePlate(const PrinterDescription& printer, const Materials& 
   // The purge strips lie in front of the plate: rows of the plate's width, touching.
   const double purge_length = p.lag_volume / p.BeadArea() + p.reference_length;
   const double purge_rows_d = std::ceil(purge_length / (width + w));
+  // The base alone, beads' margins included, is a lower bound of the plate's size on the bed.
   CheckPlateSize(pairs.size() * 3 * segment + 2 * purge_length + height / w * (width + w),
                  pairs.size() * 2 * (rows_d + 1) + 4 * (purge_rows_d + 1) + 2 * (height / w + 1),
-                 p.lag_volume, w, h);
+                 p.lag_volume, w, h, BedProblem(printer, width + 2 * w, height + w));
   const int purge_rows = static_cast<int>(purge_rows_d);
   const double purge_height = purge_rows * w, gap = 2 * w;
   p.x0 = 0, p.x1 = width, p.y0 = 2 * (purge_height + gap), p.y1 = p.y0 + height;

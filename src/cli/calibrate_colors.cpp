@@ -49,7 +49,7 @@ void RunSwatches(const SwatchesArgs& a) {
   std::vector<std::vector<double>> mixtures;
   for (const ChartSwatch& s : chart.swatches) mixtures.push_back(s.fractions);
   const fs::path dir(a.output);
-  fs::create_directories(dir);
+  CreateOutputFolder(dir);
   WriteFileAtomically(dir / "swatches.gcode", gcode);
   WriteFileAtomically(dir / "layout.json", DumpJson(SwatchLayoutJson(chart), 2) + "\n");
   WriteFileAtomically(dir / "SWATCHES.csv", SwatchCsvTemplate(chart.materials, mixtures));
@@ -127,7 +127,7 @@ std::string Predictions(const SwatchSet& test, const Materials& fitted) {
 
 void WriteReport(const fs::path& dir, const nlohmann::json& figures, const SwatchSet& set,
                  const CrossValidation& cv, const Materials& start, const Materials& fitted) {
-  fs::create_directories(dir);
+  CreateOutputFolder(dir);
   nlohmann::json report = figures;
   nlohmann::json per = nlohmann::json::array();
   const std::vector<double> in_sample = SwatchErrors(fitted, set.swatches);
@@ -152,9 +152,16 @@ void RunColors(const ColorsArgs& a) {
   const SwatchSet set = LoadSwatchCsv(a.swatches, start);
   std::optional<SwatchSet> test;
   if (!a.test.empty()) test = LoadSwatchCsv(a.test, start);
-  if (a.folds < 2 || a.folds > static_cast<int>(set.swatches.size()))
-    throw Error(fmt::format("--folds {} must be in [2, {}] (the number of swatches)", a.folds,
-                            set.swatches.size()));
+  if (set.swatches.size() < 2)
+    throw Error(
+        fmt::format("{}: {} swatch; the cross-validation needs at least 2 (measure the "
+                    "whole chart: fusedep calibrate swatches)",
+                    set.source, set.swatches.size()));
+  if (a.folds > static_cast<int>(set.swatches.size()))
+    throw Error(
+        fmt::format("--folds {} is more than the {} swatches of {} (each fold holds out "
+                    "at least one); use --folds {} or fewer",
+                    a.folds, set.swatches.size(), set.source, set.swatches.size()));
   std::set<int> used;
   for (const Swatch& sw : set.swatches)
     for (int i = 0; i < start.size(); ++i)
@@ -178,7 +185,7 @@ void RunColors(const ColorsArgs& a) {
       fit, start, set, figures, start_doc.contains("optics") ? start_doc["optics"] : nullptr);
   ParseMaterials(fitted_text, a.output);  // what is written must load back
   const fs::path out(a.output);
-  if (out.has_parent_path()) fs::create_directories(out.parent_path());
+  if (out.has_parent_path()) CreateOutputFolder(out.parent_path());
   WriteFileAtomically(out, fitted_text);
   if (test)
     WriteFileAtomically(out.parent_path() / "predictions.csv", Predictions(*test, fit.fitted));
@@ -207,11 +214,18 @@ void RegisterSwatches(CLI::App& calibrate) {
   cmd->add_option("--materials", a->materials,
                   "Materials file; default: " + DefaultMaterialsPath().string());
   cmd->add_option("-o,--output", a->output, "Output folder")->required()->check(NonEmptyPath());
-  cmd->add_option("--size", a->chart.size, "Side of each square (mm)")->capture_default_str();
-  cmd->add_option("--gap", a->chart.gap, "Gap between squares (mm)")->capture_default_str();
-  cmd->add_option("--layers", a->chart.layers, "Layers per swatch")->capture_default_str();
+  cmd->add_option("--size", a->chart.size, "Side of each square (mm)")
+      ->capture_default_str()
+      ->check(NumberIn(kMinSwatchSize, kMaxSwatchSize, "mm"));
+  cmd->add_option("--gap", a->chart.gap, "Gap between squares (mm)")
+      ->capture_default_str()
+      ->check(NumberIn(0, kMaxSwatchGap, "mm"));
+  cmd->add_option("--layers", a->chart.layers, "Layers per swatch")
+      ->capture_default_str()
+      ->check(IntegerIn(kSwatchTopLayers + 1, kMaxSwatchLayers));
   cmd->add_option("--columns", a->chart.columns, "Squares per row (0: automatic)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(IntegerIn(0, kMaxSwatchColumns));
   cmd->add_flag("--no-triples", a->no_triples, "Leave out the equal-thirds triples");
   cmd->add_option(
       "--nozzle", a->nozzle,
@@ -220,7 +234,7 @@ void RegisterSwatches(CLI::App& calibrate) {
   cmd->add_option("--gcode-flavor", a->gcode_flavor, "marlin or rrf: overrides the printer's");
   cmd->add_option("--preview-scale", a->preview_scale, "Preview pixels per mm")
       ->capture_default_str()
-      ->check(CLI::Range(1, 20));
+      ->check(IntegerIn(1, 20));
   cmd->callback([a] {
     OutputTransaction outputs;
     RunSwatches(*a);
@@ -241,18 +255,26 @@ void RegisterColors(CLI::App& calibrate) {
   cmd->add_option("-o,--output", a->output, "Fitted materials file (JSON)")
       ->required()
       ->check(NonEmptyPath());
-  cmd->add_option("--folds", a->folds, "Folds of the cross-validation")->capture_default_str();
-  cmd->add_option("--seed", a->seed, "Seed of the folds' shuffle")->capture_default_str();
+  cmd->add_option("--folds", a->folds, "Folds of the cross-validation")
+      ->capture_default_str()
+      ->check(IntegerIn(2, static_cast<std::int64_t>(kMaxSwatches)));
+  cmd->add_option("--seed", a->seed, "Seed of the folds' shuffle")
+      ->capture_default_str()
+      ->check(IntegerIn(0, std::numeric_limits<std::int64_t>::max()));
   cmd->add_option("--test", a->test,
                   "Held-out swatches (same format): writes predictions.csv "
                   "beside the fitted file");
   cmd->add_option("--report", a->report, "Folder for report.json and the fit's figures");
   cmd->add_option("--loss", a->fit.loss, "soft_l1, huber, cauchy or none")->capture_default_str();
   cmd->add_option("--loss-scale", a->fit.loss_scale, "DeltaE2000 where the robust loss bends")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(PositiveNumber(kMaxLossScale, "DeltaE2000"));
   cmd->add_option("--iterations", a->fit.max_iterations, "Most solver iterations per fit")
-      ->capture_default_str();
-  cmd->add_option("--threads", a->fit.threads, "Solver threads")->capture_default_str();
+      ->capture_default_str()
+      ->check(IntegerIn(1, kMaxFitIterations));
+  cmd->add_option("--threads", a->fit.threads, "Solver threads")
+      ->capture_default_str()
+      ->check(IntegerIn(1, kMaxFitThreads));
   cmd->callback([a] {
     OutputTransaction outputs;
     RunColors(*a);

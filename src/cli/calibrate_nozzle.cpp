@@ -36,26 +36,32 @@ struct FitArgs {
   std::string scan, layout, materials, output, report;
 };
 
-void MakeFolder(const fs::path& dir) {
-  std::error_code ignored;
-  fs::create_directories(dir, ignored);
-  if (!fs::is_directory(dir))
-    throw Error(fmt::format("{}: cannot create the output folder", dir.string()));
-}
+// The plate folder's copy of the materials the plate was made for, named by its layout.
+constexpr const char* kPlateMaterials = "materials.json";
 
-// The materials named on the command line, else the layout's own file, else the default.
-Materials PlateMaterials(const std::string& option, const PlateLayout& layout) {
+// The materials named on the command line, else the layout's own file (which must lie in the
+// layout's folder: a layout is a file, and fusedep reads no file a file names outside its
+// folder), else the default.
+Materials PlateMaterials(const std::string& option, const PlateLayout& layout,
+                         const std::string& layout_path) {
   if (!option.empty()) return LoadMaterials(option);
-  if (!layout.materials_file.empty() && fs::is_regular_file(layout.materials_file))
-    return LoadMaterials(layout.materials_file);
-  return LoadMaterials(DefaultMaterialsPath());
+  if (layout.materials_file.empty()) return LoadMaterials(DefaultMaterialsPath());
+  fs::path file;
+  try {
+    file = ResolveNamedFile(layout_path, layout.materials_file, "materials_file");
+  } catch (const Error& e) {
+    throw Error(fmt::format("{}; pass --materials FILE to name the materials", e.what()));
+  }
+  return LoadMaterials(file);
 }
 
 void RunPlate(const PlateArgs& a) {
   const PrinterDescription printer =
       LoadPrinter(a.printer.empty() ? DefaultPrinterPath() : fs::path(a.printer));
-  const Materials materials =
-      LoadMaterials(a.materials.empty() ? DefaultMaterialsPath() : fs::path(a.materials));
+  const fs::path materials_path =
+      a.materials.empty() ? DefaultMaterialsPath() : fs::path(a.materials);
+  const std::string materials_text = ReadFile(materials_path, kMaxJsonFileBytes);
+  const Materials materials = ParseMaterials(materials_text, materials_path.string());
   PlateOptions o;
   if (!a.pairs.empty()) o.pairs = ParsePairs(a.pairs, materials);
   o.bead_width = a.bead_width;
@@ -63,13 +69,15 @@ void RunPlate(const PlateArgs& a) {
   o.lag_volume = a.lag_volume;
   o.row_length = a.row_length;
   o.guess = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
-  const PlateLayout layout = MakeNozzlePlate(printer, materials, o);
+  PlateLayout layout = MakeNozzlePlate(printer, materials, o);
+  layout.materials_file = kPlateMaterials;  // the copy written beside layout.json
   const GcodeFlavor flavor = a.flavor.empty() ? printer.flavor : ParseGcodeFlavor(a.flavor);
   const std::string gcode = WritePlateGcode(layout, printer, flavor);
   const Image preview = RenderPlateScan(layout, materials, o.guess, a.preview_dpi);
   const fs::path dir = a.output;
-  MakeFolder(dir);
+  CreateOutputFolder(dir);
   WriteFileAtomically(dir / "plate.gcode", gcode);
+  WriteFileAtomically(dir / kPlateMaterials, materials_text);
   WriteFileAtomically(dir / "layout.json", DumpJson(PlateLayoutToJson(layout), 1) + "\n");
   SavePng(dir / "preview.png", preview);
   double bead = 0;
@@ -84,7 +92,7 @@ void RunPlate(const PlateArgs& a) {
 
 void RunRender(const RenderArgs& a) {
   const PlateLayout layout = LoadPlateLayout(a.layout);
-  const Materials materials = PlateMaterials(a.materials, layout);
+  const Materials materials = PlateMaterials(a.materials, layout, a.layout);
   const VolumeNozzle nozzle = LoadVolumeNozzle(a.nozzle.empty() ? DefaultNozzlePath() : a.nozzle);
   const Image scan = RenderPlateScan(layout, materials, nozzle, a.dpi);
   SavePng(a.output, scan);
@@ -97,7 +105,7 @@ void RunFit(const FitArgs& a) {
   const std::string bytes = ReadFile(a.scan, kMaxImageFileBytes);
   const Image scan = LoadImage(a.scan);
   const PlateLayout layout = LoadPlateLayout(a.layout);
-  const Materials materials = PlateMaterials(a.materials, layout);
+  const Materials materials = PlateMaterials(a.materials, layout, a.layout);
   NozzleFit fit;
   {
     ProgressBar bar("fit", 4, "stages");
@@ -117,7 +125,7 @@ void RunFit(const FitArgs& a) {
   WriteFileAtomically(a.output, DumpJson(nozzle, 2) + "\n");
   if (!a.report.empty()) {
     const fs::path dir = a.report;
-    MakeFolder(dir);
+    CreateOutputFolder(dir);
     WriteFileAtomically(dir / "fit.svg", FitReportSvg(fit, layout));
     WriteFileAtomically(dir / "fit.json", DumpJson(FitFiguresJson(fit), 2) + "\n");
     SavePng(dir / "registration.png", RegistrationImage(scan, fit, layout));
@@ -146,20 +154,20 @@ void RegisterCalibrateNozzle(CLI::App& calibrate) {
                 "Material pairs of the test lines, A:B,C:D (default: consecutive materials)");
   p->add_option("--bead-width", plate->bead_width,
                 "Bead width, mm (default: twice the printer's line width)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber(kMaxPlateBeadWidth, "mm"));
   p->add_option("--layer-height", plate->layer_height,
                 "Bead height, mm (default: 1.5 times the printer's layer height)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber(kMaxPlateLayerHeight, "mm"));
   p->add_option("--lag-volume", plate->lag_volume,
                 "Largest dead + 6 mixing volume the plate resolves, mm^3 (default: 1.25 times "
                 "that of --nozzle)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber(kMaxNozzleVolume, "mm^3"));
   p->add_option(
       "--nozzle", plate->nozzle,
       "Nozzle file the plate is sized for and previewed with; default: " + DefaultNozzlePath());
   p->add_option("--row-length", plate->row_length, "Length of a test line's rows, mm")
       ->capture_default_str()
-      ->check(CLI::Range(10.0, 1000.0));
+      ->check(NumberIn(10, 1000, "mm"));
   p->add_option("--flavor", plate->flavor, "marlin or rrf: overrides the printer file's");
   p->add_option("-o,--output", plate->output, "Output folder")->required()->check(NonEmptyPath());
   p->callback([plate] {
@@ -177,7 +185,7 @@ void RegisterCalibrateNozzle(CLI::App& calibrate) {
                 "Materials file (default: the layout's, else the default)");
   r->add_option("--dpi", render->dpi, "Scan resolution, dots per inch")
       ->capture_default_str()
-      ->check(CLI::Range(kMinScanDpi, kMaxScanDpi));
+      ->check(NumberIn(kMinScanDpi, kMaxScanDpi, "dpi"));
   r->add_option("-o,--output", render->output, "Scan PNG to write")
       ->required()
       ->check(NonEmptyPath());

@@ -29,6 +29,23 @@ using run::LoadTargetImage;
 CLI::Validator PixelSize();
 CLI::Validator NonEmptyPath();
 
+// Number options. CLI11's own checks let "nan" through (the option then kept its default without
+// a word), stated the range of a double in 309 digits and called a word "not in range". These
+// read the value whole with std::from_chars (a finite decimal number: no nan, inf, hex or text
+// after it) and check its bounds, and say in one line what it must be, e.g. "--step-volume: must
+// be a number > 0 and at most 10000 (mm^3), not 'nan'". `unit` (may be empty) is shown in
+// brackets.
+// A number in [lo, hi], or (lo, hi] with lo_open.
+CLI::Validator NumberIn(double lo, double hi, const std::string& unit, bool lo_open = false);
+// A number in (0, most].
+CLI::Validator PositiveNumber(double most, const std::string& unit);
+// A whole number in [lo, hi] (decimal digits with an optional '-': "-1" for an unsigned option
+// is refused, not wrapped to 2^64 - 1).
+CLI::Validator IntegerIn(std::int64_t lo, std::int64_t hi);
+
+// The most worker threads an option may ask for (--threads of every command).
+inline constexpr int kMaxThreads = 1024;
+
 // Adds --materials, --cache-dir, --threads and --lut-grid to a subcommand.
 void AddCommonOptions(CLI::App* cmd, CommonOptions& options);
 

@@ -1,12 +1,14 @@
 // `fusedep paint`: options, loading the inputs, progress and the outputs; the work is src/paint/.
 #include <fmt/format.h>
 
+#include <cmath>
 #include <filesystem>
 #include <memory>
 
 #include "cli/common.h"
 #include "cli/progress.h"
 #include "paint/paint.h"
+#include "paint/preview.h"
 #include "print/printer.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -103,25 +105,26 @@ void RunPaint(const PaintArgs& a) {
   bars.Finish();
 
   const fs::path dir = a.output;
-  std::error_code ignored;
-  fs::create_directories(dir, ignored);
-  if (!fs::is_directory(dir))
-    throw Error(fmt::format("{}: cannot create the output folder", dir.string()));
+  CreateOutputFolder(dir);
   WriteFileAtomically(dir / "painted.gcode", r.gcode);
   SavePng(dir / "preview.png", r.preview);
   WriteFileAtomically(dir / "layers.svg", r.plot_svg);
   WriteFileAtomically(dir / "metrics.json", DumpJson(r.metrics, 2) + "\n");
+  auto number = [](const nlohmann::json& j, const char* key) {
+    const auto it = j.find(key);
+    return it != j.end() && it->is_number() ? it->get<double>() : std::nan("");
+  };
   std::printf(
       "%s: %s, visible DeltaE76 mean %.2f (p95 %.2f), DeltaE2000 mean %.2f; %lld steps, "
       "%lld moves added\n",
-      (dir / "painted.gcode").string().c_str(), a.planner.c_str(),
-      r.metrics.value("de76_mean", 0.0), r.metrics.value("de76_p95", 0.0),
-      r.metrics.value("de2000_mean", 0.0), static_cast<long long>(r.metrics.value("steps", 0)),
-      static_cast<long long>(r.metrics.value("moves_added", 0)));
+      (dir / "painted.gcode").string().c_str(), a.planner.c_str(), number(r.metrics, "de76_mean"),
+      number(r.metrics, "de76_p95"), number(r.metrics, "de2000_mean"),
+      static_cast<long long>(number(r.metrics, "steps")),
+      static_cast<long long>(number(r.metrics, "moves_added")));
   for (const auto& b : r.metrics.at("baselines"))
     std::printf("  %s: visible DeltaE76 mean %.2f (p95 %.2f), DeltaE2000 mean %.2f\n",
-                b.value("planner", "").c_str(), b.value("de76_mean", 0.0), b.value("de76_p95", 0.0),
-                b.value("de2000_mean", 0.0));
+                b.value("planner", "").c_str(), number(b, "de76_mean"), number(b, "de76_p95"),
+                number(b, "de2000_mean"));
 }
 
 }  // namespace
@@ -154,13 +157,14 @@ void RegisterPaintCommand(CLI::App& app) {
   cmd->add_option("--step-volume", args->step_volume,
                   "Planning step in mm^3 (default: mixing volume / 10, rounded so that the dead "
                   "volume is a whole number of steps)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber(kMaxNozzleVolume, "mm^3"));
   cmd->add_option("--merge-tolerance", args->merge_tolerance,
                   "Merge steps while every mix fraction spans at most this (default: the "
                   "printer's merge_tolerance)")
-      ->check(CLI::Range(0.0, 0.999));
+      ->check(NumberIn(0, 0.999, ""));
   cmd->add_option("--preview-size", args->preview_px, "Side of one preview panel, px")
-      ->check(CLI::Range(32, 4096));
+      ->capture_default_str()
+      ->check(IntegerIn(kMinPreviewPanel, kMaxPreviewPanel));
   AddControllerOptions(cmd, args->controller_options);
   AddCommonOptions(cmd, args->common);
   cmd->callback([args] {
