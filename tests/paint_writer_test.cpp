@@ -127,6 +127,24 @@ TEST(PaintWriter, AbsoluteExtrusionWithRetractionsAndG92) {
   for (const MixDialect& d : Dialects()) PaintAndCheck(text, 0.01, d, 0.01);
 }
 
+// Words written without spaces (the reader takes them): the first piece repeated the F word's
+// text up to the next space, "F1200X10", so the painted line had two X words and did not read
+// back. It now repeats the F word's number.
+TEST(PaintWriter, CompactWordsPaintIntoAFileThatReadsBack) {
+  const Toolpath tp = ReadToolpath("M83\nG1 Z0.2\nG1 F1200X10 Y0 E1\nG1 X20Y0 f900 E1\n");
+  const std::vector<double> c = CumulativeVolume(tp, kArea);
+  PaintWriterOptions o;
+  o.material_names = kNames;
+  const std::string out = WritePaintedGcode(
+      tp, c, 0.1, Commands(static_cast<std::size_t>(std::ceil(c.back() / 0.1))), o);
+  EXPECT_NE(out.find("G1 F1200 X"), std::string::npos) << out;
+  EXPECT_NE(out.find("G1 F900 X"), std::string::npos) << out;
+  const Toolpath back = ReadToolpath(out);
+  double deposit = 0;
+  for (const ToolpathMove& m : back.moves) deposit += m.deposit;
+  EXPECT_NEAR(deposit, 2.0, 1e-9);
+}
+
 TEST(PaintWriter, RefusesBadCommandsBeforeWriting) {
   const Toolpath tp = ReadToolpath("M83\nG1 X10 E1\n");
   const std::vector<double> c = CumulativeVolume(tp, kArea);

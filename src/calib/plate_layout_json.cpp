@@ -9,6 +9,7 @@
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
+#include "util/text.h"
 
 namespace fusedep {
 
@@ -173,7 +174,7 @@ PlateLayout PlateLayoutFromJson(const nlohmann::json& json, const std::string& s
   l.x0 = Mm(plate["x0"]), l.y0 = Mm(plate["y0"]), l.x1 = Mm(plate["x1"]), l.y1 = Mm(plate["y1"]);
   l.dictionary = f["dictionary"].String();
   if (!IsKnownDictionary(l.dictionary))
-    throw Error(fmt::format("{}: unknown marker dictionary '{}'", source, l.dictionary));
+    throw Error(fmt::format("{}: unknown marker dictionary '{}'", source, Printable(l.dictionary)));
   l.marker_cell = Positive(f["marker_cell"]);
   for (std::size_t i = 0; i < f["markers"].size(); ++i) {
     const JsonField m = f["markers"][i];
@@ -224,7 +225,8 @@ std::vector<int> MatchPlateMaterials(const PlateLayout& layout, const Materials&
     const int i = materials.IndexOf(name);
     if (i < 0)
       throw Error(fmt::format("{} has no material '{}', which the plate uses (it has: {})",
-                              materials.source, name, fmt::join(materials.Names(), ", ")));
+                              materials.source, Printable(name),
+                              fmt::join(materials.Names(), ", ")));
     out.push_back(i);
   }
   return out;

@@ -27,8 +27,8 @@ constexpr int kSupersample = 2;
 // or moves to the next step, so the walk ends after at most segments + steps pieces.
 template <class Visit>
 void WalkSteps(const PlateLayout& layout, double step, Visit visit) {
-  double x = 0;           // mm of bead extruded before the current point
-  std::int64_t k = 0;     // the step the current point lies in
+  double x = 0;        // mm of bead extruded before the current point
+  std::int64_t k = 0;  // the step the current point lies in
   for (const PlateStroke& s : layout.strokes)
     for (std::size_t i = 1; i < s.path.size(); ++i) {
       const PlatePoint a = s.path[i - 1], b = s.path[i];

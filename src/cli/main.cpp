@@ -11,6 +11,7 @@
 #include "fusedep/version.h"
 #include "util/error.h"
 #include "util/files.h"
+#include "util/text.h"
 
 namespace {
 
@@ -58,8 +59,8 @@ int main(int argc, char** argv) {
     if (e.get_exit_code() == 0) return app.exit(e);
     fmt::print(stderr, "fusedep: error: {} (see --help)\n", e.what());
     return 1;
-  } catch (const fusedep::Error& e) {
-    fmt::print(stderr, "fusedep: error: {}\n", e.what());
+  } catch (const fusedep::Error& e) {  // one line, whatever bytes a file put into it
+    fmt::print(stderr, "fusedep: error: {}\n", fusedep::Printable(e.what(), 4096));
     return 1;
   } catch (const std::bad_alloc&) {
     fmt::print(stderr, "fusedep: error: out of memory\n");

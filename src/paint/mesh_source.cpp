@@ -236,7 +236,9 @@ std::optional<Vec> ParseOffset(const std::string& s) {
 
 }  // namespace
 
-TexturedMesh LoadTexturedMesh(const std::string& obj_path) {
+namespace {
+
+TexturedMesh ReadTexturedMesh(const std::string& obj_path) {
   std::error_code ec;
   if (!fs::exists(obj_path, ec)) throw Error(fmt::format("{}: no such mesh file", obj_path));
   const std::string text = ReadFile(obj_path, kMaxMeshFileBytes);
@@ -258,6 +260,16 @@ TexturedMesh LoadTexturedMesh(const std::string& obj_path) {
   ReadMaterials(materials, files, obj_path, mesh);
   ReadFaces(attrib, shapes, obj_path, mesh);
   return mesh;
+}
+
+}  // namespace
+
+TexturedMesh LoadTexturedMesh(const std::string& obj_path) {
+  try {
+    return ReadTexturedMesh(obj_path);
+  } catch (const Error& e) {  // names and paths from the files: one printable line
+    throw Error(Printable(e.what(), kMessageBytes));
+  }
 }
 
 TrianglePoint ClosestPointOnTriangle(const Vec& p, const Vec& a, const Vec& b, const Vec& c) {

@@ -9,6 +9,7 @@
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
+#include "util/text.h"
 
 namespace fusedep {
 
@@ -34,7 +35,7 @@ VolumeNozzle VolumeNozzleFromJson(const nlohmann::json& j, const std::string& so
       throw Error(fmt::format(
           "{}: unknown key '{}' (valid: mixing_volume, dead_volume, default_mixture, name, notes, "
           "provenance)",
-          source, key));
+          source, Printable(key)));
     (void)value;
   }
   const JsonField f(j, source);

@@ -196,14 +196,9 @@ class MoveSplitter {
   void WritePiece(const ToolpathMove& m, std::string_view line, double f, std::int64_t e, int d,
                   bool first, bool change) {
     out_ += "G1";
-    if (first) {
-      const auto fpos = line.substr(0, line.find(';')).find_first_of("Ff");
-      if (fpos != std::string_view::npos) {
-        auto fend = line.find_first_of(" \t;", fpos);
-        if (fend == std::string_view::npos) fend = line.size();
-        out_ += ' ';
-        out_ += line.substr(fpos, fend - fpos);
-      }
+    if (first && m.f_end > m.f_begin) {  // the move's F word, its number as written
+      out_ += " F";
+      out_ += line.substr(m.f_begin, m.f_end - m.f_begin);
     }
     if (m.MovesXy()) {
       AppendCoord(out_, 'X', m.from[0] + f * (m.to[0] - m.from[0]));

@@ -230,6 +230,8 @@ void GcodeInterpreter::Move(std::string_view words, bool rapid) {
       if (letter == 'F') {
         if (v <= 0) throw Error(fmt::format("G-code line {}: feed rate F{} <= 0", line_, v));
         feed_ = v;
+        m.f_begin = static_cast<std::uint16_t>(num.data() - raw_line_);
+        m.f_end = static_cast<std::uint16_t>(m.f_begin + num.size());
       } else if (letter == 'E') {
         if (!e_mode_set_)
           throw Error(fmt::format(

@@ -91,6 +91,7 @@ struct ToolpathMove {
   Feature feature = Feature::kUnknown;
   std::int8_t e_decimals = -1;           // decimals of the E word as written (-1: no E word)
   std::uint16_t e_begin = 0, e_end = 0;  // the E word's number: byte offsets in the line
+  std::uint16_t f_begin = 0, f_end = 0;  // the F word's number (f_end 0: no F word)
   bool relative_e = false;               // the extrusion mode in force (M83)
   bool Extrudes() const { return deposit > 0; }
   bool MovesXy() const { return from[0] != to[0] || from[1] != to[1]; }

@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "util/error.h"
+#include "util/text.h"
 
 namespace fusedep {
 
@@ -29,13 +30,13 @@ json ParseJson(std::string_view text, const std::string& source, bool comments) 
   } catch (const TooDeep&) {
     throw Error(
         fmt::format("{}: arrays and objects nest deeper than {} levels", source, kMaxJsonDepth));
-  } catch (const json::parse_error& e) {
-    throw Error(fmt::format("{}: not valid JSON: {}", source, e.what()));
+  } catch (const json::parse_error& e) {  // its text quotes the input's bytes: made printable
+    throw Error(fmt::format("{}: not valid JSON: {}", source, Printable(e.what(), kMessageBytes)));
   } catch (const json::out_of_range& e) {
-    throw Error(
-        fmt::format("{}: a number is out of range (values must be finite): {}", source, e.what()));
+    throw Error(fmt::format("{}: a number is out of range (values must be finite): {}", source,
+                            Printable(e.what(), kMessageBytes)));
   } catch (const json::exception& e) {
-    throw Error(fmt::format("{}: not valid JSON: {}", source, e.what()));
+    throw Error(fmt::format("{}: not valid JSON: {}", source, Printable(e.what(), kMessageBytes)));
   }
 }
 

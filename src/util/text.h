@@ -27,6 +27,8 @@ std::string NameProblem(std::string_view s);
 // Text read from a user's file (a CSV field, a G-code word) goes through it before it reaches an
 // error message, so a message stays one line of text whatever the file holds.
 std::string Printable(std::string_view s, std::size_t max_bytes = 40);
+// The length to which a whole message, file names and all, is made printable.
+inline constexpr std::size_t kMessageBytes = 400;
 
 // `s` with the five XML special characters replaced by entities (&amp; &lt; &gt; &quot; &#39;),
 // safe inside element text and quoted attribute values of SVG and HTML.
