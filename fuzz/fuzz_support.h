@@ -43,4 +43,18 @@ void OnlyErrors(F&& load) {
   }
 }
 
+// OnlyErrors, and the message of the Error must be one line of text: no line break or other
+// control byte (text from the input reaches a message only through util/text.h's Printable).
+template <class F>
+void OnlyOneLineErrors(F&& load) {
+  try {
+    load();
+  } catch (const fusedep::Error& e) {
+    for (const char* p = e.what(); *p; ++p) {
+      const auto c = static_cast<unsigned char>(*p);
+      if (c < 0x20 || c == 0x7f) __builtin_trap();
+    }
+  }
+}
+
 }  // namespace fusedep::fuzz

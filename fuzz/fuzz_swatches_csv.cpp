@@ -1,4 +1,6 @@
-// Fuzzes the swatch CSV reader (RFC 4180 records, the header against the materials, the rows).
+// Fuzzes the swatch CSV reader (RFC 4180 records, the header against the materials, the rows):
+// accepted rows are what the fit expects, and an error is one line however odd the bytes are
+// (a quoted line break, a NUL, a lone carriage return, binary data).
 #include <cmath>
 
 #include "calib/swatches_csv.h"
@@ -8,7 +10,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   static const fusedep::Materials materials =
       fusedep::LoadMaterials(fusedep::DefaultMaterialsPath());
   const auto file = fusedep::fuzz::InputFile(fusedep::fuzz::Bytes(data, size), "SWATCHES.csv");
-  fusedep::fuzz::OnlyErrors([&] {
+  fusedep::fuzz::OnlyOneLineErrors([&] {
     const fusedep::SwatchSet set = fusedep::LoadSwatchCsv(file, materials);
     for (const fusedep::Swatch& s : set.swatches) {  // what the reader promises the fit
       double sum = 0;
