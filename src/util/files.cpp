@@ -280,7 +280,7 @@ fs::path ResolveNamedFile(const fs::path& naming_file, const std::string& named,
     throw Error(fmt::format(
         "{}: {} '{}' is not a file inside the folder of {} ({}): a file named in another file "
         "must lie in that file's folder, without '..', an absolute path or a link leading out",
-        Printable(naming_file.string(), kMessageBytes), what, Printable(named),
+        Printable(naming_file.string(), kMessageBytes), what, Printable(named, kMessageBytes),
         Printable(naming_file.filename().string()), Printable(folder.string(), kMessageBytes)));
   return folder / rel;
 }
