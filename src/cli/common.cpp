@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "util/error.h"
+#include "util/files.h"
 #include "util/text.h"
 
 namespace fusedep::cli {
@@ -75,6 +76,8 @@ CLI::Validator NonEmptyPath() {
       },
       "PATH");
 }
+
+void MakeFolder(const std::filesystem::path& dir) { CreateOutputFolder(dir); }
 
 void AddCommonOptions(CLI::App* cmd, CommonOptions& o) {
   cmd->add_option("--materials", o.materials,

@@ -3,6 +3,7 @@
 #pragma once
 #include <CLI/CLI.hpp>
 #include <chrono>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <string>
@@ -46,6 +47,10 @@ CLI::Validator IntegerIn(std::int64_t lo, std::int64_t hi);
 // The most worker threads an option may ask for (--threads of every command).
 inline constexpr int kMaxThreads = 1024;
 
+// Creates an output folder (and its parents): util/files.h's CreateOutputFolder, which throws
+// Error naming it when it is a file or cannot be created.
+void MakeFolder(const std::filesystem::path& dir);
+
 // Adds --materials, --cache-dir, --threads and --lut-grid to a subcommand.
 void AddCommonOptions(CLI::App* cmd, CommonOptions& options);
 
@@ -87,6 +92,7 @@ void RegisterSimulateCommand(CLI::App& app);
 void RegisterPrintCommand(CLI::App& app);
 void RegisterEvalCommand(CLI::App& app);
 void RegisterPaintCommand(CLI::App& app);
+void RegisterScoreCommand(CLI::App& app);
 void RegisterCalibrateCommand(CLI::App& app);
 // The parts of `fusedep calibrate` (one file each), called by RegisterCalibrateCommand: the
 // nozzle (plate, render, fit: cli/calibrate_nozzle.cpp) and the colours (swatches, colors:

@@ -17,6 +17,7 @@
 // those above.
 #pragma once
 #include <array>
+#include <string>
 #include <vector>
 
 #include "image/image.h"
@@ -33,5 +34,9 @@ inline constexpr double kMaxPreviewWrites = 1 << 27;  // pixels written per view
 Image RenderPreview(const Toolpath& path, const PaintSteps& steps,
                     const std::vector<std::array<double, 3>>& views,
                     const std::vector<const std::vector<float>*>& colors, int panel);
+
+// The picture with a white strip on top holding each column's label, in black at the left of its
+// column (eval's figure font, at twice its size where that fits the panel).
+Image WithColumnLabels(const Image& image, int panel, const std::vector<std::string>& labels);
 
 }  // namespace fusedep
