@@ -35,6 +35,10 @@ namespace fusedep {
 inline int ColorFitParameters(int materials) { return 6 * materials - 3; }
 // The folds of `fusedep calibrate colors`' cross-validation unless told otherwise.
 inline constexpr int kDefaultColorFolds = 5;
+// The bounds of the options (CheckColorFitOptions; the command line checks the same).
+inline constexpr double kMaxLossScale = 100;  // DeltaE2000: beyond any difference of two colours
+inline constexpr int kMaxFitIterations = 100000;
+inline constexpr int kMaxFitThreads = 1024;
 
 struct ColorFitOptions {
   std::string loss = "soft_l1";  // "soft_l1", "huber", "cauchy" or "none" (plain squares)

@@ -1,6 +1,7 @@
 // `fusedep paint`: options, loading the inputs, progress and the outputs; the work is src/paint/.
 #include <fmt/format.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
@@ -10,6 +11,7 @@
 #include "cli/printers.h"
 #include "cli/progress.h"
 #include "paint/paint.h"
+#include "paint/preview.h"
 #include "print/printer.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -128,13 +130,17 @@ void RunPaint(const PaintArgs& a) {
     return;
   }
   const fs::path dir = a.output;
+  auto number = [](const nlohmann::json& j, const char* key) {
+    const auto it = j.find(key);
+    return it != j.end() && it->is_number() ? it->get<double>() : std::nan("");
+  };
   std::printf(
       "%s: %s, visible DeltaE76 mean %.2f (p95 %.2f), DeltaE2000 mean %.2f; %lld steps, "
       "%lld moves added\n",
-      (dir / "painted.gcode").string().c_str(), a.planner.c_str(),
-      r.metrics.value("de76_mean", 0.0), r.metrics.value("de76_p95", 0.0),
-      r.metrics.value("de2000_mean", 0.0), static_cast<long long>(r.metrics.value("steps", 0)),
-      static_cast<long long>(r.metrics.value("moves_added", 0)));
+      (dir / "painted.gcode").string().c_str(), a.planner.c_str(), number(r.metrics, "de76_mean"),
+      number(r.metrics, "de76_p95"), number(r.metrics, "de2000_mean"),
+      static_cast<long long>(number(r.metrics, "steps")),
+      static_cast<long long>(number(r.metrics, "moves_added")));
   const auto& purge = r.metrics.at("start_purge");
   if (purge.value("added_volume_mm3", 0.0) > 0)
     std::printf("  start purge: %.1f mm^3 added (the hidden lead-in held %.1f of %.1f mm^3)\n",
@@ -142,8 +148,8 @@ void RunPaint(const PaintArgs& a) {
                 purge.value("needed_volume_mm3", 0.0));
   for (const auto& b : r.metrics.at("baselines"))
     std::printf("  %s: visible DeltaE76 mean %.2f (p95 %.2f), DeltaE2000 mean %.2f\n",
-                b.value("planner", "").c_str(), b.value("de76_mean", 0.0), b.value("de76_p95", 0.0),
-                b.value("de2000_mean", 0.0));
+                b.value("planner", "").c_str(), number(b, "de76_mean"), number(b, "de76_p95"),
+                number(b, "de2000_mean"));
 }
 
 }  // namespace
@@ -187,13 +193,14 @@ void RegisterPaintCommand(CLI::App& app) {
   cmd->add_option("--step-volume", args->step_volume,
                   "Planning step in mm^3 (default: mixing volume / 10, rounded so that the dead "
                   "volume is a whole number of steps)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber(kMaxNozzleVolume, "mm^3"));
   cmd->add_option("--merge-tolerance", args->merge_tolerance,
                   "Merge steps while every mix fraction spans at most this (default: the "
                   "printer's merge_tolerance)")
-      ->check(CLI::Range(0.0, 0.999));
+      ->check(NumberIn(0, 0.999, ""));
   cmd->add_option("--preview-size", args->preview_px, "Side of one preview panel, px")
-      ->check(CLI::Range(32, 4096));
+      ->capture_default_str()
+      ->check(IntegerIn(kMinPreviewPanel, kMaxPreviewPanel));
   cmd->add_flag("--no-start-purge", args->no_start_purge,
                 "Add no purge line when the hidden lead-in (skirt, brim, purge lines, inner walls "
                 "before the first visible wall) is shorter than the nozzle's lag (docs/paint.md)");

@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include "paint/preview.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
@@ -85,7 +86,9 @@ const std::vector<Key>& Keys() {
       {"merge_tolerance", "--merge-tolerance",
        [](F f, B, PaintArgs& a) { a.merge_tolerance = NumberIn(f, 0, 0.999, false); }},
       {"preview_size", "--preview-size",
-       [](F f, B, PaintArgs& a) { a.preview_px = static_cast<int>(f.IntegerIn(32, 4096)); }},
+       [](F f, B, PaintArgs& a) {
+         a.preview_px = static_cast<int>(f.IntegerIn(kMinPreviewPanel, kMaxPreviewPanel));
+       }},
       {"output", "--output", [](F f, B b, PaintArgs& a) { a.output = Resolved(b, f.String()); }},
       {"backup", "--backup", [](F f, B, PaintArgs& a) { a.backup = f.Bool(); }},
       {"threads", "--threads",

@@ -9,6 +9,7 @@
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
+#include "util/text.h"
 
 namespace fusedep {
 
@@ -34,7 +35,7 @@ VolumeNozzle VolumeNozzleFromJson(const nlohmann::json& j, const std::string& so
       throw Error(fmt::format(
           "{}: unknown key '{}' (valid: mixing_volume, dead_volume, default_mixture, name, notes, "
           "provenance)",
-          source, key));
+          source, Printable(key)));
     (void)value;
   }
   const JsonField f(j, source);
@@ -74,6 +75,17 @@ double StepVolume(const VolumeNozzle& nozzle, double wanted) {
   if (nozzle.dead_volume == 0) return wanted;
   const double n = std::max(1.0, std::round(nozzle.dead_volume / wanted));
   return nozzle.dead_volume / n;
+}
+
+std::int64_t CheckedStepCount(double total_volume, double step_volume, const std::string& what,
+                              const std::string& fix) {
+  const double count = std::ceil(total_volume / step_volume);
+  if (!std::isfinite(count) || !(step_volume > 0) || count > static_cast<double>(kMaxVolumeSteps))
+    throw Error(fmt::format(
+        "{}: {:.6g} mm^3 in steps of {:.3g} mm^3 would be {:.3g} steps, more than the {} that "
+        "fusedep simulates; {}",
+        what, total_volume, step_volume, count, kMaxVolumeSteps, fix));
+  return std::max<std::int64_t>(1, static_cast<std::int64_t>(count));
 }
 
 double PixelStepVolume(double pitch, double line_width, double layer_height) {

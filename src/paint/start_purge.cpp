@@ -64,7 +64,7 @@ std::string PurgeText(const Toolpath& path, const StartPurge& p, const ToolpathM
   if (!path.relative_e) t += "G92 E0\n";
   t += fmt::format("G0 Z{} F{}\nG0 X{} Y{}\nG0 Z{}\n", Mm(lift), Mm(o.travel_feed), Mm(p.x0),
                    Mm(p.y0), Mm(z));
-  t += fmt::format("G1 F{}\n", Mm(first.feed));
+  if (first.feed > 0) t += fmt::format("G1 F{}\n", Mm(first.feed));  // else: the feed in force
   double e_total = 0, length_left = p.added_volume / (width * height);
   for (int r = 0; r < p.rows && length_left > 0; ++r) {
     const double y = p.y0 + r * step;
@@ -85,7 +85,7 @@ std::string PurgeText(const Toolpath& path, const StartPurge& p, const ToolpathM
   t += fmt::format("G0 Z{} F{}\nG0 X{} Y{}\nG0 Z{}\n", Mm(lift), Mm(o.travel_feed),
                    Mm(first.from[0]), Mm(first.from[1]), Mm(first.from[2]));
   if (!path.relative_e) t += fmt::format("G92 E{:.8g}\n", EBefore(path, first));
-  t += fmt::format("G1 F{}\n", Mm(first.feed));
+  if (first.feed > 0) t += fmt::format("G1 F{}\n", Mm(first.feed));  // else: the feed in force
   const std::string marker = MarkerBefore(path, first.line);
   if (!marker.empty()) t += marker + "\n";
   t += "; fusedep start purge end\n";
@@ -117,13 +117,16 @@ StartPurge PlanStartPurge(const Toolpath& path, const Visibility& visibility,
   p.added_volume = p.needed_volume - p.hidden_volume;
   const double row = std::max(f.x_hi - f.x_lo, kMinPurgeRow);
   p.x0 = 0.5 * (f.x_lo + f.x_hi) - 0.5 * row;
-  p.x1 = p.x0 + row;
   // Rows of `row` mm joined by one-width steps: each row and its step lay (row + width) mm.
   const double length = p.added_volume / (width * height);
   p.rows = std::max(1, static_cast<int>(std::ceil(length / (row + width))));
   const double depth = (p.rows - 1) * width;
   const double bed_x = o.bed_size ? (*o.bed_size)[0] : 1e300;
   const double bed_y = o.bed_size ? (*o.bed_size)[1] : 1e300;
+  // Centred on the first layer, shifted along x to stay on the bed (an object near its edge).
+  p.x0 = std::max(p.x0, kPurgeMargin);
+  p.x0 = std::min(p.x0, bed_x - kPurgeMargin - row);
+  p.x1 = p.x0 + row;
   const bool x_fits = p.x0 >= kPurgeMargin && p.x1 <= bed_x - kPurgeMargin;
   if (x_fits && f.y_lo - kPurgeGap - depth >= kPurgeMargin) {
     p.y0 = f.y_lo - kPurgeGap;  // in front, towards the front edge

@@ -34,6 +34,20 @@
 // M109 that names a tool by a T word, so that a painted file can drive one extruder. The XY
 // position is unknown until a move or G92 sets X and Y, and again after a G28 that homes them
 // (a move that starts or ends there is not xy_known: a prime at the home position).
+//
+// Number grammar. A command is G or M and a whole number that fits an int (G1, G01; "G" alone or
+// a 20-digit number is refused); a subcommand (G29.1) is passed through. A word is a letter and
+// its number: an optional sign, digits with at most one decimal point, at least one digit (no
+// exponent, nan or inf). Words may stand without spaces between them (G1X10Y20), except that a
+// number directly followed by E is refused: firmware (Marlin) reads X1e3 as X1 and E3, other
+// readers (PrusaSlicer's, strtod) as X1000, and the two disagree about whether the move extrudes.
+// Line numbers and checksums (N10 ... *77), which a printer host adds when it sends a file and
+// which a painted file would leave wrong, are refused; so are ;WIDTH: and ;HEIGHT: markers above
+// kMaxBeadSize (100 mm).
+// Bad input (non-finite, unparsable or out-of-range numbers, a word twice in one move, the cases
+// above, a line longer than kMaxGcodeLine bytes, more than kMaxGcodeLines lines or
+// kMaxToolpathMoves moves) is an Error naming the line number; text from the file in a message
+// is made printable (util/text.h).
 #pragma once
 #include <array>
 #include <cstdint>
@@ -44,10 +58,14 @@
 
 namespace fusedep {
 
-inline constexpr std::size_t kMaxGcodeLine = 4096;           // bytes
-inline constexpr std::int64_t kMaxGcodeLines = 200'000'000;  // lines
-inline constexpr std::uint64_t kMaxGcodeBytes = 4ull << 30;  // a file, bytes
-inline constexpr int kMaxEDecimals = 8;                      // decimals of an E word
+// The reader's bounds (README, "Limits"): the file, its lines (8 bytes each besides the text) and
+// its moves (ToolpathMove, about 100 bytes each) are held in memory for the writer; at the bounds
+// that is at most about 2 GiB.
+inline constexpr std::size_t kMaxGcodeLine = 4096;            // bytes
+inline constexpr std::int64_t kMaxGcodeLines = 32'000'000;    // lines
+inline constexpr std::int64_t kMaxToolpathMoves = 8'000'000;  // G0/G1 moves
+inline constexpr std::uint64_t kMaxGcodeBytes = 1ull << 30;   // a file, bytes
+inline constexpr int kMaxEDecimals = 8;                       // decimals of an E word
 inline constexpr int kMaxTools = 16;  // T0..T15; a higher T number passes through unread
 
 // The feature kinds fusedep distinguishes (each slicer's names map onto these; FeatureOf).
@@ -89,6 +107,7 @@ struct ToolpathMove {
   Feature feature = Feature::kUnknown;
   std::int8_t e_decimals = -1;           // decimals of the E word as written (-1: no E word)
   std::uint16_t e_begin = 0, e_end = 0;  // the E word's number: byte offsets in the line
+  std::uint16_t f_begin = 0, f_end = 0;  // the F word's number (f_end 0: no F word)
   bool relative_e = false;               // the extrusion mode in force (M83)
   bool xy_known = false;                 // X and Y known at both ends (see above)
   std::int8_t tool = 0;                  // the tool selected (T<n>)
