@@ -141,6 +141,10 @@ void RunPaint(const PaintArgs& a) {
       number(r.metrics, "de76_p95"), number(r.metrics, "de2000_mean"),
       static_cast<long long>(number(r.metrics, "steps")),
       static_cast<long long>(number(r.metrics, "moves_added")));
+  // The plan's figures above; what the written file deposits (merged, rounded mixes) can differ.
+  const auto& written = r.metrics.at("written");
+  std::printf("  as written (mixes merged and rounded): visible DeltaE76 mean %.2f (p95 %.2f)\n",
+              number(written, "de76_mean"), number(written, "de76_p95"));
   const auto& purge = r.metrics.at("start_purge");
   if (purge.value("added_volume_mm3", 0.0) > 0)
     std::printf("  start purge: %.1f mm^3 added (the hidden lead-in held %.1f of %.1f mm^3)\n",
