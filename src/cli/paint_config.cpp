@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "paint/preview.h"
+#include "print/printer.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/json.h"
@@ -23,8 +24,7 @@ std::string Resolved(const fs::path& base, const std::string& path) {
 
 // A --printer value: a profile's name (no folder, not .json) stays a name; a file is resolved.
 std::string PrinterValue(const fs::path& base, const std::string& value) {
-  const bool name = value.find('/') == std::string::npos && fs::path(value).extension() != ".json";
-  return name ? value : Resolved(base, value);
+  return LooksLikeName(value) ? value : Resolved(base, value);
 }
 
 // A colour source with its image or mesh file resolved ("NAME=image:FILE:VIEW" too).

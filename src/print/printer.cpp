@@ -345,14 +345,17 @@ std::vector<std::pair<std::string, std::filesystem::path>> PrinterProfiles() {
   return out;
 }
 
+bool LooksLikeName(const std::string& value) {
+  return value.find('/') == std::string::npos &&
+         std::filesystem::path(value).extension() != ".json";
+}
+
 std::filesystem::path ResolvePrinterPath(const std::string& name_or_file) {
   // A path (a folder in it, a .json file, an existing file) is a file, even a missing one: the
   // loader then names it.
   const std::filesystem::path given(name_or_file);
   std::error_code ec;
-  if (name_or_file.find('/') != std::string::npos || given.extension() == ".json" ||
-      std::filesystem::exists(given, ec))
-    return given;
+  if (!LooksLikeName(name_or_file) || std::filesystem::exists(given, ec)) return given;
   std::string known;
   for (const auto& [name, path] : PrinterProfiles()) {
     if (name == name_or_file) return path;
@@ -371,8 +374,7 @@ PrinterDescription LoadPrinterByName(const std::string& name_or_file) {
 std::filesystem::path PrinterDataFile(const PrinterDescription& printer, const std::string& kind) {
   const std::string& value = kind == "materials" ? printer.materials : printer.nozzle;
   if (value.empty()) return {};
-  const bool is_name =
-      value.find('/') == std::string::npos && std::filesystem::path(value).extension() != ".json";
+  const bool is_name = LooksLikeName(value);
   const std::filesystem::path path =
       is_name ? DataFile(kind + "/" + value + ".json") : printer.file.parent_path() / value;
   std::error_code ec;

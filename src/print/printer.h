@@ -173,6 +173,10 @@ std::vector<std::pair<std::string, std::filesystem::path>> PrinterProfiles();
 // `name_or_file` as a printer file: an existing file is itself; otherwise a profile's name. Throws
 // Error naming it and listing the profiles when it is neither.
 std::filesystem::path ResolvePrinterPath(const std::string& name_or_file);
+// Whether a value written for a printer, materials or nozzle file has the form of a name (no
+// folder, not ending in .json) rather than of a path; ResolvePrinterPath, PrinterDataFile and
+// paint's options file share the rule.
+bool LooksLikeName(const std::string& value);
 // LoadPrinter(ResolvePrinterPath(name_or_file)).
 PrinterDescription LoadPrinterByName(const std::string& name_or_file);
 // The materials (`kind` "materials") or nozzle ("nozzles") file a printer names: a name of a
